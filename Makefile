@@ -1,0 +1,40 @@
+# snakesense: `make demo` and `make test` set everything up in .venv on a fresh machine.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+DEPS   := $(VENV)/.deps-installed
+JOBS   ?= 2
+
+.PHONY: demo test test-c test-py install bench clean
+
+# The virtual environment with the build tools and every runtime and test dependency.
+$(DEPS): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q "scikit-build-core==1.1.2" "nanobind==3.1.0"
+	$(PY) -m pip install -q --no-build-isolation ".[test]"
+	touch $@
+
+# Build and install snakesense into .venv (incremental: CMake keeps build/).
+install: $(DEPS)
+	$(PY) -m pip install -q --no-build-isolation --no-deps .
+
+demo: install
+	$(VENV)/bin/snakesense demo
+
+# The C core's own tests (double and float builds, under ASan/UBSan), then the Python suite.
+test-c:
+	cmake -S . -B build/ctest -G Ninja -DSS_BUILD_TESTS=ON -DSS_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug >/dev/null
+	cmake --build build/ctest -j$(JOBS)
+	ctest --test-dir build/ctest --output-on-failure
+
+test-py: install
+	$(PY) -m pytest -q
+
+test: test-c test-py
+
+bench: install
+	$(PY) bench/run.py
+
+clean:
+	rm -rf build $(VENV)

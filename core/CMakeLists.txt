@@ -1,0 +1,43 @@
+# The portable C99 core: one static library per precision, and its C tests.
+set(SS_CORE_SOURCES
+    src/ss_types.c
+    src/ss_rotation.c
+    src/ss_joint.c
+    src/ss_shape.c)
+
+function(ss_add_core target)
+  add_library(${target} STATIC ${SS_CORE_SOURCES})
+  target_include_directories(${target} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  set_target_properties(${target} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
+                                             POSITION_INDEPENDENT_CODE ON)
+  if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+  endif()
+  find_library(SS_LIBM m)
+  if(SS_LIBM)
+    target_link_libraries(${target} PUBLIC ${SS_LIBM})
+  endif()
+endfunction()
+
+ss_add_core(snakesense_core)
+ss_add_core(snakesense_core_float)
+target_compile_definitions(snakesense_core_float PUBLIC SS_USE_FLOAT)
+
+option(SS_SANITIZE "Build the C tests with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+if(SS_BUILD_TESTS)
+  enable_testing()
+  if(SS_SANITIZE)
+    foreach(lib snakesense_core snakesense_core_float)
+      target_compile_options(${lib} PUBLIC -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+      target_link_options(${lib} PUBLIC -fsanitize=address,undefined)
+    endforeach()
+  endif()
+  foreach(variant core core_float)
+    add_executable(test_${variant} tests/test_core.c tests/vectors.c)
+    target_link_libraries(test_${variant} PRIVATE snakesense_${variant})
+    set_target_properties(test_${variant} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+    target_compile_definitions(test_${variant} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
+    add_test(NAME ${variant} COMMAND test_${variant})
+  endforeach()
+endif()

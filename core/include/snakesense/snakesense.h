@@ -1,0 +1,23 @@
+/**
+ * @file snakesense.h
+ * @brief The snakesense core in one include. C99, no heap, no I/O.
+ *
+ * Modules (one prefix each):
+ *  - ss_types.h     scalar type (float/double), status codes
+ *  - ss_rotation.h  ss_matrix_* / ss_euler_* / ss_quaternion_*: rotation conversions
+ *  - ss_joint.h     ss_joint_*: universal-joint angles and residual twist
+ *  - ss_shape.h     ss_robot_*, ss_forward*, ss_shape_*: kinematics and the pipeline
+ */
+#ifndef SNAKESENSE_H
+#define SNAKESENSE_H
+
+#include "ss_joint.h"
+#include "ss_rotation.h"
+#include "ss_shape.h"
+#include "ss_types.h"
+
+#define SS_VERSION_MAJOR 0
+#define SS_VERSION_MINOR 1
+#define SS_VERSION_PATCH 0
+
+#endif /* SNAKESENSE_H */

@@ -1,0 +1,256 @@
+// Private extension module: the C core behind numpy arrays. Use snakesense.Robot instead.
+//
+// Every call writes into one caller-owned float64 buffer holding, for T frames, the
+// sections [joint_deg T*n*2][twist_deg T*n][xyz_mm T*(n+1)*3][matrix T*(n+1)*9]
+// [rpy_deg T*(n+1)*3] (bodies are P1..Pn then G). snakesense.Shape makes the views.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <thread>
+#include <vector>
+
+extern "C" {
+#include "snakesense/snakesense.h"
+}
+
+namespace nb = nanobind;
+
+using InArray = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+
+namespace {
+
+enum class Input { euler, quaternion, matrix, joints };
+
+const char *input_name(Input kind) {
+    switch (kind) {
+    case Input::euler: return "euler_deg";
+    case Input::quaternion: return "wxyz";
+    case Input::matrix: return "world_from_platform";
+    case Input::joints: return "joint_deg";
+    }
+    return "input";
+}
+
+std::string shape_string(const std::vector<size_t> &dims) {
+    std::string s = "(";
+    for (size_t i = 0; i < dims.size(); ++i) {
+        if (i) s += ", ";
+        s += std::to_string(dims[i]);
+    }
+    if (dims.size() == 1) s += ",";
+    return s + ")";
+}
+
+// Result storage for T frames (see the layout at the top), owned here so that a call
+// takes it by reference instead of importing an ndarray each frame.
+struct ShapeBuffer {
+    size_t modules, frames;  // frames == 0 with single == true means one frame without a T axis
+    bool single;
+    std::vector<double> data;
+    ShapeBuffer(size_t modules_, long frames_)
+        : modules(modules_), frames(frames_ < 0 ? 1 : (size_t)frames_), single(frames_ < 0),
+          data(frames * (3 * modules + 15 * (modules + 1))) {}
+};
+
+struct Kinematics {
+    ss_robot robot{};
+
+    Kinematics(int modules, const std::string &joint_order, const std::vector<double> &d1_mm,
+               const std::vector<double> &d2_mm, std::array<double, 3> tool_xyz_mm,
+               std::array<double, 3> tool_rpy_deg) {
+        if (modules < 1 || modules > SS_MAX_MODULES)
+            throw nb::value_error(("modules must be 1.." + std::to_string(SS_MAX_MODULES) + ", got " +
+                                   std::to_string(modules)).c_str());
+        ss_robot_settings s = ss_robot_settings_default;
+        s.modules = modules;
+        if (joint_order == "yx") s.joint_order = SS_JOINT_ORDER_YX;
+        else if (joint_order == "xy") s.joint_order = SS_JOINT_ORDER_XY;
+        else throw nb::value_error(("joint_order must be \"yx\" or \"xy\", got \"" + joint_order + "\"").c_str());
+        if (d1_mm.size() != (size_t)modules || d2_mm.size() != (size_t)modules)
+            throw nb::value_error("d1_mm and d2_mm must have one length per module");
+        for (int k = 0; k < 3; ++k) {
+            s.tool_xyz_mm[k] = tool_xyz_mm[k];
+            s.tool_rpy_deg[k] = tool_rpy_deg[k];
+        }
+        ss_status st = ss_robot_initialise(&robot, &s);
+        if (st != SS_OK) throw nb::value_error((std::string("robot: ") + ss_status_string(st)).c_str());
+        for (int j = 0; j < modules; ++j) {
+            st = ss_robot_set_module(&robot, j + 1, d1_mm[j], d2_mm[j]);
+            if (st != SS_OK)
+                throw nb::value_error(("module " + std::to_string(j + 1) + ": d1_mm/d2_mm " +
+                                       ss_status_string(st)).c_str());
+        }
+    }
+
+    size_t n() const { return (size_t)robot.modules; }
+    size_t record_size() const { return 3 * n() + 15 * (n() + 1); }
+
+    // Trailing dimensions one frame of this input must have (no heap: this runs every frame).
+    struct Dims {
+        size_t ndim, d[3];
+    };
+    Dims frame_dims(Input kind) const {
+        switch (kind) {
+        case Input::euler: return {2, {n() + 1, 3, 0}};
+        case Input::quaternion: return {2, {n() + 1, 4, 0}};
+        case Input::matrix: return {3, {n() + 1, 3, 3}};
+        case Input::joints: return {2, {n(), 2, 0}};
+        }
+        return {0, {0, 0, 0}};
+    }
+
+    // Number of frames in `in` (1 for a single frame), or a ValueError naming the expected shape.
+    size_t frames_of(Input kind, const InArray &in) const {
+        const Dims want = frame_dims(kind);
+        const size_t nd = in.ndim();
+        bool ok = nd == want.ndim || nd == want.ndim + 1;
+        for (size_t k = 0; ok && k < want.ndim; ++k) ok = in.shape(nd - want.ndim + k) == want.d[k];
+        if (!ok) {
+            std::vector<size_t> got, w(want.d, want.d + want.ndim);
+            for (size_t k = 0; k < nd; ++k) got.push_back(in.shape(k));
+            const std::string wants = shape_string(w), wantb = "(T, " + wants.substr(1);
+            throw nb::value_error((std::string(input_name(kind)) + " must have shape " + wants + " or " + wantb +
+                                   " for a robot with " + std::to_string(n()) + " modules; got " +
+                                   shape_string(got)).c_str());
+        }
+        return nd == want.ndim ? 1 : in.shape(0);
+    }
+
+    [[noreturn]] void raise_bad_frame(Input kind, const InArray &in, size_t frame, ss_status st, bool batch) const {
+        const Dims dims = frame_dims(kind);
+        size_t width = 1;
+        for (size_t k = 1; k < dims.ndim; ++k) width *= dims.d[k];
+        const size_t items = dims.d[0];
+        const double *f = in.data() + frame * items * width;
+        std::string where = std::string(input_name(kind)) + "[" + (batch ? std::to_string(frame) + ", " : "");
+        for (size_t i = 0; i < items; ++i) {
+            const double *v = f + i * width;
+            double norm2 = 0;
+            bool finite = true;
+            for (size_t k = 0; k < width; ++k) {
+                finite = finite && std::isfinite(v[k]);
+                norm2 += v[k] * v[k];
+            }
+            const std::string item = (kind == Input::joints ? "joint " + std::to_string(i + 1)
+                                                            : "sensor " + std::to_string(i));
+            if (!finite)
+                throw nb::value_error((where + std::to_string(i) + "] (" + item + ") is not finite").c_str());
+            if (kind == Input::quaternion && std::fabs(std::sqrt(norm2) - 1.0) > SS_QUATERNION_NORM_TOLERANCE) {
+                char buf[64];
+                std::snprintf(buf, sizeof buf, "%.6g", std::sqrt(norm2));
+                throw nb::value_error((where + std::to_string(i) + "] (" + item + ") has norm " + buf +
+                                       "; a unit quaternion {w, x, y, z} is expected").c_str());
+            }
+        }
+        throw nb::value_error((std::string(input_name(kind)) + ": " + ss_status_string(st)).c_str());
+    }
+
+    void run(Input kind, const InArray &in, ShapeBuffer &out, int threads) const {
+        const size_t frames = frames_of(kind, in);
+        const bool single = in.ndim() == frame_dims(kind).ndim;
+        if (out.modules != n() || out.frames != frames || out.single != single)
+            throw nb::value_error(("out must be robot.empty_shape(" + (single ? std::string() : std::to_string(frames)) +
+                                   ") for this input").c_str());
+        const size_t n = this->n(), b = n + 1;
+        double *base = out.data.data();
+        // Section starts for all frames, and the per-frame step of each section.
+        double *joint = base, *twist = joint + frames * 2 * n, *xyz = twist + frames * n;
+        double *matrix = xyz + frames * 3 * b, *rpy = matrix + frames * 9 * b;
+        const size_t in_step = frames == 0 ? 0 : in.size() / frames;
+        auto chunk = [&](size_t first, size_t count, size_t *failed) -> ss_status {
+            ss_shape s{joint + first * 2 * n, twist + first * n, xyz + first * 3 * b, matrix + first * 9 * b,
+                       rpy + first * 3 * b};
+            const double *src = in.data() + first * in_step;
+            ss_status st = SS_OK;
+            switch (kind) {
+            case Input::euler: st = ss_shape_from_euler_batch(&robot, count, src, &s, failed); break;
+            case Input::quaternion: st = ss_shape_from_quaternion_batch(&robot, count, src, &s, failed); break;
+            case Input::joints: st = ss_forward_batch(&robot, count, src, &s, failed); break;
+            case Input::matrix:
+                for (size_t f = 0; f < count && st == SS_OK; ++f) {
+                    st = ss_shape_from_matrix(&robot, src + f * in_step, &s);
+                    if (st != SS_OK) *failed = f;
+                    s.joint_deg += 2 * n; s.twist_deg += n; s.xyz_mm += 3 * b; s.matrix += 9 * b; s.rpy_deg += 3 * b;
+                }
+                break;
+            }
+            *failed += first;
+            return st;
+        };
+        ss_status st = SS_OK;
+        size_t failed = 0;
+        if (frames == 1) {
+            st = chunk(0, 1, &failed);  // the 100 Hz path: no threads, no GIL dance
+        } else {
+            size_t workers = threads <= 0 ? std::max(1u, std::thread::hardware_concurrency()) : (size_t)threads;
+            workers = std::min(workers, std::max<size_t>(1, frames / 256));
+            nb::gil_scoped_release release;
+            std::vector<ss_status> sts(workers, SS_OK);
+            std::vector<size_t> fails(workers, frames);
+            std::vector<std::thread> pool;
+            const size_t per = (frames + workers - 1) / workers;
+            for (size_t w = 1; w < workers; ++w) {
+                const size_t first = std::min(frames, w * per), count = std::min(per, frames - first);
+                pool.emplace_back([&, w, first, count] { sts[w] = chunk(first, count, &fails[w]); });
+            }
+            sts[0] = chunk(0, std::min(per, frames), &fails[0]);
+            for (auto &t : pool) t.join();
+            for (size_t w = 0; w < workers; ++w) {
+                if (sts[w] != SS_OK) {  // first failing chunk holds the earliest bad frame
+                    st = sts[w];
+                    failed = fails[w];
+                    break;
+                }
+            }
+        }
+        if (st != SS_OK) raise_bad_frame(kind, in, failed, st, !single);
+    }
+};
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+    m.doc() = "snakesense C core (private; use snakesense.Robot)";
+    m.attr("MAX_MODULES") = SS_MAX_MODULES;
+    m.attr("QUATERNION_NORM_TOLERANCE") = SS_QUATERNION_NORM_TOLERANCE;
+    nb::class_<ShapeBuffer>(m, "ShapeBuffer")
+        .def(nb::init<size_t, long>(), nb::arg("modules"), nb::arg("frames"))
+        .def_prop_ro("array", [](nb::handle self) {
+            ShapeBuffer &b = nb::cast<ShapeBuffer &>(self);
+            size_t size = b.data.size();
+            return nb::ndarray<nb::numpy, double, nb::ndim<1>>(b.data.data(), {size}, self);
+        }, nb::rv_policy::reference_internal);
+    nb::class_<Kinematics>(m, "Kinematics")
+        .def(nb::init<int, const std::string &, const std::vector<double> &, const std::vector<double> &,
+                      std::array<double, 3>, std::array<double, 3>>(),
+             nb::arg("modules"), nb::arg("joint_order"), nb::arg("d1_mm"), nb::arg("d2_mm"), nb::arg("tool_xyz_mm"),
+             nb::arg("tool_rpy_deg"))
+        .def_prop_ro("record_size", &Kinematics::record_size)
+        .def("shape_euler", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::euler, in, out, threads); },
+             nb::arg("euler_deg"), nb::arg("out"), nb::arg("threads") = 1)
+        .def("shape_quaternion", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::quaternion, in, out, threads); },
+             nb::arg("wxyz"), nb::arg("out"), nb::arg("threads") = 1)
+        .def("shape_matrix", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::matrix, in, out, threads); },
+             nb::arg("world_from_platform"), nb::arg("out"), nb::arg("threads") = 1)
+        .def("forward", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::joints, in, out, threads); },
+             nb::arg("joint_deg"), nb::arg("out"), nb::arg("threads") = 1);
+
+    m.def("matrix_from_euler_deg", [](std::array<double, 3> rpy) {
+        std::array<double, 9> r{};
+        ss_matrix_from_euler_deg(rpy.data(), r.data());
+        return r;
+    });
+    m.def("euler_deg_from_matrix", [](std::array<double, 9> r) {
+        std::array<double, 3> rpy{};
+        ss_euler_deg_from_matrix(r.data(), rpy.data());
+        return rpy;
+    });
+}
