@@ -12,12 +12,12 @@ $(DEPS): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q "scikit-build-core==1.1.2" "nanobind==3.1.0"
-	$(PY) -m pip install -q --no-build-isolation ".[test]"
+	$(PY) -m pip install -q --no-build-isolation -e ".[test]"
 	touch $@
 
-# Build and install snakesense into .venv (incremental: CMake keeps build/).
+# Build and install snakesense into .venv, editable: Python edits are live, C changes need `make install`.
 install: $(DEPS)
-	$(PY) -m pip install -q --no-build-isolation --no-deps .
+	$(PY) -m pip install -q --no-build-isolation --no-deps -e .
 
 demo: install
 	$(VENV)/bin/snakesense demo

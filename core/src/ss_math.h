@@ -49,28 +49,23 @@ static const double ATAN_Q[5] = {2.485846490142306297962e1, 1.650270098316988542
 #define SS_PI_2_LO 6.123233995736765886130e-17 /* pi/2 - SS_PI_2 */
 
 static inline double ss_atan2(double y, double x) {
+    /* Selects rather than branches where the compiler can: on random input, mispredicted
+     * branches cost a third of a frame (measured; smooth sensor data predicts well). */
     const double ax = fabs(x), ay = fabs(y);
-    double t, z, r, base = 0.0, lo = 0.0;
-    int swap = ay > ax;
+    const int swap = ay > ax;
+    const double mn = swap ? ax : ay, mx = swap ? ay : ax; /* atan(mn / mx) in [0, pi/4] */
+    const int reduce = mn > SS_TAN_PI_8 * mx;              /* atan(u) = pi/4 + atan((u - 1) / (u + 1)) */
+    const double t = (reduce ? mn - mx : mn) / (reduce ? mn + mx : mx);
+    const double z = t * t;
+    double r;
     /* Zeros, infinities and NaN: rare, leave them to libm. */
-    if (!(ax > 0.0 || ay > 0.0) || !SS_FINITE(ax) || !SS_FINITE(ay)) return atan2(y, x);
-    {
-        const double mn = swap ? ax : ay, mx = swap ? ay : ax; /* atan(mn / mx) in [0, pi/4] */
-        if (mn > SS_TAN_PI_8 * mx) {
-            base = SS_PI_4; /* atan(u) = pi/4 + atan((u - 1) / (u + 1)) */
-            lo = 0.5 * SS_PI_2_LO;
-            t = (mn - mx) / (mn + mx);
-        } else {
-            t = mn / mx;
-        }
-    }
-    z = t * t;
+    if (!(mx > 0.0) || !SS_FINITE(mx)) return atan2(y, x);
     r = z * ((((ATAN_P[0] * z + ATAN_P[1]) * z + ATAN_P[2]) * z + ATAN_P[3]) * z + ATAN_P[4]) /
         (((((z + ATAN_Q[0]) * z + ATAN_Q[1]) * z + ATAN_Q[2]) * z + ATAN_Q[3]) * z + ATAN_Q[4]);
-    r = base + (t * r + t + lo); /* atan(min/max) in [0, pi/4] */
-    if (swap) r = (SS_PI_2 - r) + SS_PI_2_LO;
-    if (x < 0.0) r = (SS_PI - r) + 2.0 * SS_PI_2_LO;
-    return y < 0.0 ? -r : r;
+    r = (reduce ? SS_PI_4 : 0.0) + (t * r + t + (reduce ? 0.5 * SS_PI_2_LO : 0.0));
+    r = swap ? (SS_PI_2 - r) + SS_PI_2_LO : r;
+    r = x < 0.0 ? (SS_PI - r) + 2.0 * SS_PI_2_LO : r;
+    return copysign(r, y);
 }
 
 /*
@@ -94,18 +89,18 @@ static inline void ss_sincos_deg(double deg, double *s, double *c) {
         *c = cos(deg * SS_RAD_FROM_DEG);
         return;
     }
-    k = (long)(deg * (1.0 / 90.0) + (deg >= 0.0 ? 0.5 : -0.5)); /* nearest quadrant */
+    k = (long)(deg * (1.0 / 90.0) + copysign(0.5, deg)); /* nearest quadrant */
     r = deg - 90.0 * (double)k;                                /* exact, |r| <= 45 (+ rounding) */
     x = r * SS_RAD_FROM_DEG;
     z = x * x;
     sr = x + x * z * (((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z + SIN_C[5]);
     cr = 1.0 - 0.5 * z +
          z * z * (((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z + COS_C[5]);
-    switch (k & 3) { /* k mod 4, also for negative k (two's complement) */
-    case 0: *s = sr; *c = cr; break;
-    case 1: *s = cr; *c = -sr; break;
-    case 2: *s = -sr; *c = -cr; break;
-    default: *s = -cr; *c = sr; break;
+    { /* quadrant k mod 4 (also for negative k, two's complement) */
+        const int odd = (int)(k & 1);
+        const double sign_s = 1.0 - (double)(k & 2), sign_c = 1.0 - (double)((k + 1) & 2);
+        *s = sign_s * (odd ? cr : sr);
+        *c = sign_c * (odd ? sr : cr);
     }
 }
 #define SS_SINCOS_DEG ss_sincos_deg
