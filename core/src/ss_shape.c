@@ -145,7 +145,7 @@ static ss_status sensor_matrix(input_kind kind, const ss_real *in, int sensor, s
 static ss_status shape_one(const ss_robot *robot, input_kind kind, const ss_real *in, const ss_shape *out) {
     ss_real buf_a[9], buf_b[9], rel[9], nearest[9];
     ss_real *lower = buf_a, *upper = buf_b, *swap;
-    ss_joint joint;
+    ss_joint joint = {0, 0, 0};
     chain_state c;
     int j;
     ss_status st;

@@ -156,9 +156,13 @@ struct Kinematics {
     void run(Input kind, const InArray &in, ShapeBuffer &out, int threads) const {
         const size_t frames = frames_of(kind, in);
         const bool single = in.ndim() == frame_dims(kind).ndim;
-        if (out.modules != n() || out.frames != frames || out.single != single)
+        if (out.modules != n())
+            throw nb::value_error(("out was made for a robot with " + std::to_string(out.modules) +
+                                   " modules; this robot has " + std::to_string(n())).c_str());
+        if (out.frames != frames || out.single != single)
             throw nb::value_error(("out must be robot.empty_shape(" + (single ? std::string() : std::to_string(frames)) +
                                    ") for this input").c_str());
+        if (frames == 0) return;
         const size_t n = this->n(), b = n + 1;
         double *base = out.data.data();
         // Section starts for all frames, and the per-frame step of each section.

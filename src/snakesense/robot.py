@@ -176,12 +176,12 @@ class Robot:
             method(_as_input(x), out._storage, threads)
         return out
 
-    def shape(self, euler_deg: Any, out: Shape | None = None, threads: int = 1) -> Shape:
+    def shape(self, euler_deg: Any, out: Shape | None = None, threads: int = 0) -> Shape:
         """Sensor Euler angles -> joint angles, twists and poses of P1..Pn and G.
 
         euler_deg: (n+1, 3) or (T, n+1, 3), WT901 roll, pitch, yaw of platforms P0..Pn, degrees.
         out: a buffer from ``empty_shape()`` to fill in place (no allocation).
-        threads: worker threads for batches (0: all cores).
+        threads: worker threads for a batch (0: all cores; a single frame always runs on the caller's).
         """
         if out is not None:  # the 100 Hz path: straight into the core, which checks shapes
             try:
@@ -191,11 +191,11 @@ class Robot:
                 pass  # not a float64 array or not a Shape: convert or explain below
         return self._run(self._kin.shape_euler, euler_deg, 2, out, threads)
 
-    def shape_from_quaternion(self, wxyz: Any, out: Shape | None = None, threads: int = 1) -> Shape:
+    def shape_from_quaternion(self, wxyz: Any, out: Shape | None = None, threads: int = 0) -> Shape:
         """As ``shape`` with unit quaternions (w, x, y, z) of shape (n+1, 4) or (T, n+1, 4)."""
         return self._run(self._kin.shape_quaternion, wxyz, 2, out, threads)
 
-    def shape_from_matrix(self, world_from_platform: Any, out: Shape | None = None, threads: int = 1) -> Shape:
+    def shape_from_matrix(self, world_from_platform: Any, out: Shape | None = None, threads: int = 0) -> Shape:
         """As ``shape`` with rotation matrices world_from_Pi of shape (n+1, 3, 3) or (T, n+1, 3, 3)."""
         return self._run(self._kin.shape_matrix, world_from_platform, 3, out, threads)
 
@@ -203,7 +203,7 @@ class Robot:
         """Joint angles (n, 2) or (T, n, 2) [theta_x, theta_y] in degrees from sensor Euler angles."""
         return self.shape(euler_deg).joint_deg
 
-    def forward(self, joint_deg: Any, out: Shape | None = None, threads: int = 1) -> Shape:
+    def forward(self, joint_deg: Any, out: Shape | None = None, threads: int = 0) -> Shape:
         """Forward kinematics: joint angles (n, 2) or (T, n, 2) [theta_x, theta_y] deg -> poses."""
         return self._run(self._kin.forward, joint_deg, 2, out, threads)
 
