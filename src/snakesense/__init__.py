@@ -8,7 +8,8 @@
 Conventions: docs/conventions.md. File formats: docs/formats.md.
 """
 
+from .csvio import CsvError
 from .robot import JOINT_ORDERS, Robot, RobotFileError, Shape, Tool
 
-__all__ = ["JOINT_ORDERS", "Robot", "RobotFileError", "Shape", "Tool", "__version__"]
+__all__ = ["CsvError", "JOINT_ORDERS", "Robot", "RobotFileError", "Shape", "Tool", "__version__"]
 __version__ = "0.1.0"

@@ -1,0 +1,244 @@
+"""The ``snakesense`` command line: shape, urdf and demo."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+import snakesense
+
+from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_columns
+from .robot import Robot, RobotFileError
+
+CONVENTIONS = """\
+units and conventions:
+  lengths in mm, angles in degrees, time t_s in seconds.
+  Sensor i sits on platform Pi (P0 = base). Sensor angles are the WT901's roll, pitch,
+  yaw: R = Rz(yaw) Ry(pitch) Rx(roll), platform-to-world. Joint angles theta_x, theta_y
+  per module: R = Ry(theta_y) Rx(theta_x) for joint_order "yx" (default), Rx Ry for "xy".
+  Output poses of P1..Pn and G are in the base platform's frame P0; twist is the part of
+  a relative rotation a U-joint cannot make (about z), a sign of sensor misalignment.
+  Details: docs/conventions.md; file formats: docs/formats.md."""
+
+SHAPE_HELP = """\
+Reads ANGLES.csv (t_s and, per sensor i = 0..n, si_roll_deg, si_pitch_deg, si_yaw_deg,
+or si_qw, si_qx, si_qy, si_qz; any column order, other columns ignored) and writes
+SHAPE.csv: t_s, j1_x_deg, j1_y_deg, ..., then pj_x_mm, pj_y_mm, pj_z_mm, pj_roll_deg,
+pj_pitch_deg, pj_yaw_deg for j = 1..n and the same six for g_ (6 decimals).
+The output appears only when the whole input was read without error."""
+
+
+def _examples_dir() -> Path:
+    return Path(snakesense.__file__).resolve().parents[2] / "examples"
+
+
+@dataclass
+class ShapeStats:
+    """What ``run_shape`` saw: counts, ranges and time spent (seconds) per stage."""
+
+    rows: int = 0
+    seconds: float = 0.0
+    t_first_s: float = float("nan")
+    t_last_s: float = float("nan")
+    g_min_mm: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
+    g_max_mm: np.ndarray = field(default_factory=lambda: np.full(3, -np.inf))
+    max_abs_joint_deg: np.ndarray = field(default_factory=lambda: np.zeros(2))  # theta_x, theta_y
+    max_twist_deg: float = 0.0  # signed value of the largest |twist|
+    max_twist_joint: int = 0
+    max_twist_t_s: float = float("nan")
+    read_s: float = 0.0
+    compute_s: float = 0.0
+    write_s: float = 0.0
+
+    def add(self, t_s: np.ndarray, shape: snakesense.Shape) -> None:
+        if self.rows == 0:
+            self.t_first_s = float(t_s[0])
+        self.t_last_s = float(t_s[-1])
+        self.rows += len(t_s)
+        g = shape.g_xyz_mm
+        self.g_min_mm = np.minimum(self.g_min_mm, g.min(axis=0))
+        self.g_max_mm = np.maximum(self.g_max_mm, g.max(axis=0))
+        self.max_abs_joint_deg = np.maximum(self.max_abs_joint_deg, np.abs(shape.joint_deg).max(axis=(0, 1)))
+        k, j = np.unravel_index(np.argmax(np.abs(shape.twist_deg)), shape.twist_deg.shape)
+        if abs(shape.twist_deg[k, j]) > abs(self.max_twist_deg) or self.max_twist_joint == 0:
+            self.max_twist_deg = float(shape.twist_deg[k, j])
+            self.max_twist_joint = int(j) + 1
+            self.max_twist_t_s = float(t_s[k])
+
+
+def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
+              progress: bool | None = None, chunk_rows: int = 20000) -> ShapeStats:
+    """Stream ANGLES.csv through robot.shape into SHAPE.csv (written atomically), chunk by chunk.
+
+    progress: True/False to force the tqdm bar on/off, None to show it only on a terminal.
+    """
+    from tqdm import tqdm
+
+    if Path(output_path).resolve() == Path(angles_path).resolve():
+        raise ValueError(f"{output_path}: the output would overwrite the input")
+    stats = ShapeStats()
+    start = time.perf_counter()
+    with read_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out, tqdm(
+        total=reader.rows_total_estimate, unit=" rows", unit_scale=True, file=sys.stderr,
+        disable=None if progress is None else not progress, leave=False, dynamic_ncols=True,
+    ) as bar:
+        writer = ShapeWriter(out, robot)
+        compute = robot.shape if reader.kind == "euler" else robot.shape_from_quaternion
+        chunks = iter(reader)
+        while True:
+            t0 = time.perf_counter()
+            chunk = next(chunks, None)
+            t1 = time.perf_counter()
+            stats.read_s += t1 - t0
+            if chunk is None:
+                break
+            try:
+                shape = compute(chunk.angles, threads=threads)
+            except ValueError as e:  # the reader checks cells; anything left is named by row here
+                raise CsvError(f"{angles_path}:{chunk.line[0]}-{chunk.line[-1]}: {e}") from None
+            stats.add(chunk.t_s, shape)
+            t2 = time.perf_counter()
+            stats.compute_s += t2 - t1
+            writer.write(chunk.t_s, shape)
+            stats.write_s += time.perf_counter() - t2
+            if bar.total is not None and bar.n + len(chunk) > bar.total:  # the estimate was low
+                bar.total = bar.n + len(chunk)
+            bar.update(len(chunk))
+        t0 = time.perf_counter()
+    stats.write_s += time.perf_counter() - t0  # flush, fsync and rename
+    stats.seconds = time.perf_counter() - start
+    return stats
+
+
+# ---- subcommands ----
+
+def _cmd_shape(args: argparse.Namespace) -> int:
+    robot = Robot.from_toml(args.robot)
+    stats = run_shape(robot, args.angles, args.output, threads=args.threads, progress=False if args.quiet else None)
+    if not args.quiet:
+        rate = stats.rows / stats.seconds if stats.seconds > 0 else float("inf")
+        twist = (f"max |twist| {abs(stats.max_twist_deg):.3f} deg on joint {stats.max_twist_joint} "
+                 f"(t_s {stats.max_twist_t_s:g})" if stats.rows else "no rows")
+        print(f"snakesense: {stats.rows} rows in {stats.seconds:.2f} s ({rate:,.0f} rows/s; read "
+              f"{stats.read_s:.2f} s, compute {stats.compute_s:.2f} s, write {stats.write_s:.2f} s); "
+              f"{twist}; wrote {args.output}", file=sys.stderr)
+    return 0
+
+
+def _cmd_urdf(args: argparse.Namespace) -> int:
+    text = Robot.from_toml(args.robot).to_urdf()
+    if args.output == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        with atomic_output(args.output, "w") as f:
+            f.write(text)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    examples = _examples_dir()
+    robot_path, angles_path = examples / "python-n4.toml", examples / "python-n4-motion.csv"
+    for p in (robot_path, angles_path):
+        if not p.is_file():
+            raise FileNotFoundError(2, "demo file not found (the demo runs from a source checkout: "
+                                       "pip install -e . in the repository)", str(p))
+    out_dir = Path("build") / "demo"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    output = out_dir / "shape.csv"
+    robot = Robot.from_toml(robot_path)
+    s = run_shape(robot, angles_path, output, progress=False)
+    lengths = sorted(set(robot.d1_mm + robot.d2_mm))
+    length_text = f"d1 = d2 = {lengths[0]:g} mm" if len(lengths) == 1 else \
+        f"d1 {', '.join(f'{v:g}' for v in robot.d1_mm)} mm, d2 {', '.join(f'{v:g}' for v in robot.d2_mm)} mm"
+    duration = s.t_last_s - s.t_first_s if s.rows else 0.0
+    rate = f", {(s.rows - 1) / duration:.0f} Hz" if s.rows > 1 and duration > 0 else ""
+    g_range = ", ".join(f"{axis} {lo:.1f} .. {hi:.1f}" for axis, lo, hi in zip("xyz", s.g_min_mm, s.g_max_mm))
+    print("snakesense demo: the shape pipeline on a recorded example (snakesense shape ...)")
+    print(f"  robot    {robot.name}: {robot.modules} modules, {length_text}, joint order {robot.joint_order}, "
+          f"tool at {tuple(float(v) for v in robot.tool.xyz_mm)} mm")
+    print(f"  input    {angles_path}")
+    print(f"           {s.rows} frames over {duration:.2f} s{rate}, {robot.sensors} sensors ({s.seconds * 1000:.0f} ms)")
+    print(f"  G        {g_range} mm (in the base frame P0)")
+    print(f"  joints   max |theta_x| {s.max_abs_joint_deg[0]:.1f} deg, max |theta_y| {s.max_abs_joint_deg[1]:.1f} deg")
+    print(f"  twist    max |twist| {abs(s.max_twist_deg):.2f} deg on joint {s.max_twist_joint} at t_s {s.max_twist_t_s:g}")
+    print(f"  output   {output.resolve()} ({s.rows} rows, {len(shape_columns(robot))} columns)")
+    return 0
+
+
+def _threads(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="snakesense", formatter_class=fmt,
+        description="Shape sensing of snake-like robots from a network of WT901 AHRS IMUs: "
+                    "one IMU per platform P0..Pn of n 2-DoF modules in series.",
+        epilog=CONVENTIONS)
+    parser.add_argument("--version", action="version", version=f"snakesense {snakesense.__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("shape", formatter_class=fmt, help="sensor angles CSV -> joint angles and poses CSV",
+                       description="Compute the robot's shape for every row of a sensor-angles CSV.\n\n" + SHAPE_HELP,
+                       epilog=CONVENTIONS)
+    p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("angles", metavar="ANGLES.csv", help="sensor angles, one row per frame")
+    p.add_argument("-o", "--output", metavar="SHAPE.csv", required=True, help="output CSV (replaced atomically)")
+    p.add_argument("--threads", type=_threads, default=0, metavar="N", help="worker threads (default 0: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+    p.set_defaults(func=_cmd_shape)
+
+    p = sub.add_parser("urdf", formatter_class=fmt, help="export the robot as URDF",
+                       description="Write the robot as URDF (lengths in metres, angles in radians): links "
+                                   "p0..pN and g, revolute joints j<k>_y and j<k>_x in the joint order.",
+                       epilog=CONVENTIONS)
+    p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("-o", "--output", metavar="robot.urdf", required=True, help="output file, - for stdout")
+    p.set_defaults(func=_cmd_urdf)
+
+    p = sub.add_parser("demo", formatter_class=fmt, help="run the shape pipeline on the bundled example",
+                       description="Run `snakesense shape` on examples/python-n4.toml and "
+                                   "examples/python-n4-motion.csv, write build/demo/shape.csv under the "
+                                   "current directory and print a summary.",
+                       epilog=CONVENTIONS)
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def _describe(e: BaseException) -> str:
+    if isinstance(e, OSError) and e.strerror:
+        return f"{e.filename}: {e.strerror}" if e.filename else e.strerror
+    return str(e)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (RobotFileError, CsvError, ValueError, OSError) as e:
+        if isinstance(e, BrokenPipeError):
+            return 1
+        print(f"snakesense: error: {_describe(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("snakesense: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
