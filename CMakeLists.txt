@@ -10,6 +10,9 @@ check_ipo_supported(RESULT SS_IPO_SUPPORTED OUTPUT SS_IPO_OUTPUT LANGUAGES C)
 if(SS_IPO_SUPPORTED AND NOT CMAKE_BUILD_TYPE STREQUAL "Debug")
   set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
 endif()
+if(SS_BUILD_TESTS)
+  enable_testing()
+endif()
 add_subdirectory(core)
 
 # The Python extension, built by scikit-build-core (pip install .).

@@ -26,7 +26,7 @@ demo: install
 test-c:
 	cmake -S . -B build/ctest -G Ninja -DSS_BUILD_TESTS=ON -DSS_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug >/dev/null
 	cmake --build build/ctest -j$(JOBS)
-	ctest --test-dir build/ctest --output-on-failure
+	ctest --test-dir build/ctest --output-on-failure --no-tests=error
 
 test-py: install
 	$(PY) -m pytest -q

@@ -57,6 +57,9 @@ void ss_euler_deg_from_matrix(const ss_real m[9], ss_real rpy_deg[3]) {
         rpy_deg[2] = SS_ATAN2(-m[1], m[4]) * SS_DEG_FROM_RAD;
     }
     rpy_deg[1] = pitch * SS_DEG_FROM_RAD;
+    /* atan2(-0, x < 0) is -180; the documented range is (-180, 180]. */
+    if (rpy_deg[0] <= SS_C(-180.0)) rpy_deg[0] += SS_C(360.0);
+    if (rpy_deg[2] <= SS_C(-180.0)) rpy_deg[2] += SS_C(360.0);
 }
 
 void ss_quaternion_from_matrix(const ss_real m[9], ss_real q[4]) {

@@ -35,7 +35,9 @@ def euler_deg_from_matrix(m: np.ndarray, gimbal_epsilon: float = 1e-12) -> np.nd
     roll = np.where(locked, 0.0, np.arctan2(m[..., 2, 1], m[..., 2, 2]))
     yaw = np.where(locked, np.arctan2(-m[..., 0, 1], m[..., 1, 1]), np.arctan2(m[..., 1, 0], m[..., 0, 0]))
     pitch = np.arctan2(-m[..., 2, 0], cos_pitch)
-    return np.degrees(np.stack([roll, pitch, yaw], axis=-1))
+    rpy = np.degrees(np.stack([roll, pitch, yaw], axis=-1))
+    rpy[..., [0, 2]] = np.where(rpy[..., [0, 2]] <= -180.0, rpy[..., [0, 2]] + 360.0, rpy[..., [0, 2]])
+    return rpy  # roll, yaw in (-180, 180]
 
 
 def matrix_from_quaternion(wxyz: np.ndarray) -> np.ndarray:
