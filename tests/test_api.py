@@ -241,7 +241,7 @@ def test_robot_constructor_validation(kwargs, message):
 
 def test_robot_constructor_accepts_limits_and_per_module_lengths():
     r = Robot(modules=_core.MAX_MODULES, d1_mm=0.0)
-    assert r.sensors == _core.MAX_MODULES + 1
+    assert r.sensor_count == _core.MAX_MODULES + 1
     r = Robot(modules=3, d1_mm=[10, 20, 30], d2_mm=(1, 2, 3), joint_order="xy")
     assert r.d1_mm == (10.0, 20.0, 30.0) and r.d2_mm == (1.0, 2.0, 3.0)
     # Straight robot: P_j at the sum of the lengths along z.

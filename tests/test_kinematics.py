@@ -545,3 +545,28 @@ def test_testdata_case(case):
         if twist is not None:
             want_twist = np.stack([twist[f"j{j}_twist_deg"] for j in range(1, n + 1)], -1)
             assert_angles(got.twist_deg, want_twist, f"{case.name} {source} twist_deg")
+
+
+def test_sensor_mounting_is_undone_before_the_kinematics():
+    """A sensor mounted rotated on its platform reads world_from_platform * platform_from_sensor;
+    declaring that mounting gives back the shape of the square-mounted robot."""
+    from snakesense import Sensor
+
+    rng = np.random.default_rng(11)
+    n = 5
+    mounts = {i: tuple(rng.uniform(-40, 40, 3)) for i in (0, 2, 5)}
+    square = Robot(modules=n, d1_mm=20, d2_mm=30)
+    mounted = Robot(modules=n, d1_mm=20, d2_mm=30,
+                    sensors=tuple(Sensor(i, node=i, rpy_deg=mounts.get(i, (0, 0, 0))) for i in range(n + 1)))
+    world_from_platform = ref.matrix_from_euler_deg(rng.uniform(-50, 50, (7, n + 1, 3)))
+    readings = world_from_platform.copy()
+    for i, rpy in mounts.items():
+        readings[:, i] = world_from_platform[:, i] @ ref.matrix_from_euler_deg(np.array(rpy))
+    want = square.shape_from_matrix(world_from_platform)
+    got = mounted.shape_from_matrix(readings)
+    np.testing.assert_allclose(got.joint_deg, want.joint_deg, atol=1e-9)
+    np.testing.assert_allclose(got.xyz_mm, want.xyz_mm, atol=1e-9)
+    got_euler = mounted.shape(ref.euler_deg_from_matrix(readings))
+    np.testing.assert_allclose(got_euler.joint_deg, want.joint_deg, atol=1e-9)
+    # without the mounting the same readings give a different shape
+    assert np.abs(square.shape_from_matrix(readings).joint_deg - want.joint_deg).max() > 1.0

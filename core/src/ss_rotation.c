@@ -121,3 +121,12 @@ void ss_matrix_multiply(const ss_real a[9], const ss_real b[9], ss_real c[9]) {
         }
     }
 }
+
+void ss_matrix_multiply_transposed(const ss_real a[9], const ss_real b[9], ss_real c[9]) {
+    int i, j;
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) {
+            c[3 * i + j] = a[3 * i] * b[3 * j] + a[3 * i + 1] * b[3 * j + 1] + a[3 * i + 2] * b[3 * j + 2];
+        }
+    }
+}

@@ -28,6 +28,15 @@ ss_status ss_robot_initialise(ss_robot *robot, const ss_robot_settings *s) {
     }
     for (j = 0; j < 3; ++j) robot->tool_xyz_mm[j] = s->tool_xyz_mm[j];
     ss_matrix_from_euler_deg(s->tool_rpy_deg, robot->pn_from_g);
+    memset(robot->mounted, 0, sizeof robot->mounted);
+    return SS_OK;
+}
+
+ss_status ss_robot_set_mounting(ss_robot *robot, int platform, const ss_real rpy_deg[3]) {
+    if (robot == NULL || rpy_deg == NULL || platform < 0 || platform > robot->modules) return SS_ERROR_ARGUMENT;
+    if (!SS_FINITE(rpy_deg[0]) || !SS_FINITE(rpy_deg[1]) || !SS_FINITE(rpy_deg[2])) return SS_ERROR_NOT_FINITE;
+    ss_matrix_from_euler_deg(rpy_deg, robot->platform_from_sensor[platform]);
+    robot->mounted[platform] = rpy_deg[0] != SS_C(0.0) || rpy_deg[1] != SS_C(0.0) || rpy_deg[2] != SS_C(0.0);
     return SS_OK;
 }
 
@@ -122,9 +131,8 @@ typedef enum { INPUT_EULER_DEG, INPUT_QUATERNION, INPUT_MATRIX } input_kind;
 
 static const int input_width[3] = {3, 4, 9};
 
-static ss_status sensor_matrix(input_kind kind, const ss_real *in, int sensor, ss_real m[9]) {
+static ss_status sensor_reading(input_kind kind, const ss_real *v, ss_real m[9]) {
     int k;
-    const ss_real *v = in + input_width[kind] * sensor;
     switch (kind) {
     case INPUT_EULER_DEG:
         if (!SS_FINITE(v[0]) || !SS_FINITE(v[1]) || !SS_FINITE(v[2])) return SS_ERROR_NOT_FINITE;
@@ -142,6 +150,17 @@ static ss_status sensor_matrix(input_kind kind, const ss_real *in, int sensor, s
     return SS_ERROR_ARGUMENT;
 }
 
+/* world_from_platform of platform `sensor` from its reading and its mounting. */
+static ss_status sensor_matrix(const ss_robot *robot, input_kind kind, const ss_real *in, int sensor, ss_real m[9]) {
+    ss_real world_from_sensor[9];
+    ss_status st;
+    if (!robot->mounted[sensor]) return sensor_reading(kind, in + input_width[kind] * sensor, m);
+    st = sensor_reading(kind, in + input_width[kind] * sensor, world_from_sensor);
+    if (st != SS_OK) return st;
+    ss_matrix_multiply_transposed(world_from_sensor, robot->platform_from_sensor[sensor], m);
+    return SS_OK;
+}
+
 static ss_status shape_one(const ss_robot *robot, input_kind kind, const ss_real *in, const ss_shape *out) {
     ss_real buf_a[9], buf_b[9], rel[9], nearest[9];
     ss_real *lower = buf_a, *upper = buf_b, *swap;
@@ -150,11 +169,11 @@ static ss_status shape_one(const ss_robot *robot, input_kind kind, const ss_real
     int j;
     ss_status st;
     if (!robot_ok(robot, out) || in == NULL) return SS_ERROR_ARGUMENT;
-    st = sensor_matrix(kind, in, 0, lower);
+    st = sensor_matrix(robot, kind, in, 0, lower);
     if (st != SS_OK) return st;
     chain_start(&c);
     for (j = 0; j < robot->modules; ++j) {
-        st = sensor_matrix(kind, in, j + 1, upper);
+        st = sensor_matrix(robot, kind, in, j + 1, upper);
         if (st != SS_OK) return st;
         ss_matrix_relative(lower, upper, rel); /* P(j-1)_from_Pj = R_P(j-1)^T * R_Pj */
         ss_joint_from_matrix(robot->joint_order, rel, &joint, nearest);
@@ -178,8 +197,8 @@ ss_status ss_shape_from_quaternion(const ss_robot *robot, const ss_real *wxyz, c
     return shape_one(robot, INPUT_QUATERNION, wxyz, out);
 }
 
-ss_status ss_shape_from_matrix(const ss_robot *robot, const ss_real *world_from_platform, const ss_shape *out) {
-    return shape_one(robot, INPUT_MATRIX, world_from_platform, out);
+ss_status ss_shape_from_matrix(const ss_robot *robot, const ss_real *world_from_sensor, const ss_shape *out) {
+    return shape_one(robot, INPUT_MATRIX, world_from_sensor, out);
 }
 
 /* ---- batches ---- */

@@ -9,7 +9,7 @@ Conventions: docs/conventions.md. File formats: docs/formats.md.
 """
 
 from .csvio import CsvError
-from .robot import JOINT_ORDERS, Robot, RobotFileError, Shape, Tool
+from .robot import JOINT_ORDERS, Robot, RobotFileError, Sensor, Shape, Tool
 
-__all__ = ["CsvError", "JOINT_ORDERS", "Robot", "RobotFileError", "Shape", "Tool", "__version__"]
+__all__ = ["CsvError", "JOINT_ORDERS", "Robot", "RobotFileError", "Sensor", "Shape", "Tool", "__version__"]
 __version__ = "0.1.0"

@@ -274,6 +274,14 @@ NB_MODULE(_core, m) {
              nb::arg("modules"), nb::arg("joint_order"), nb::arg("d1_mm"), nb::arg("d2_mm"), nb::arg("tool_xyz_mm"),
              nb::arg("tool_rpy_deg"))
         .def_prop_ro("record_size", &Kinematics::record_size)
+        .def("set_mounting",
+             [](Kinematics &k, int platform, std::array<double, 3> rpy_deg) {
+                 ss_status st = ss_robot_set_mounting(&k.robot, platform, rpy_deg.data());
+                 if (st != SS_OK)
+                     throw nb::value_error(("sensor mounting of platform " + std::to_string(platform) + ": " +
+                                            ss_status_string(st)).c_str());
+             },
+             nb::arg("platform"), nb::arg("rpy_deg"))
         .def("shape_euler", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::euler, in, out, threads); },
              nb::arg("euler_deg"), nb::arg("out"), nb::arg("threads") = 1)
         .def("shape_quaternion", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::quaternion, in, out, threads); },

@@ -164,7 +164,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"  robot    {robot.name}: {robot.modules} modules, {length_text}, joint order {robot.joint_order}, "
           f"tool at {tuple(float(v) for v in robot.tool.xyz_mm)} mm")
     print(f"  input    {angles_path}")
-    print(f"           {s.rows} frames over {duration:.2f} s{rate}, {robot.sensors} sensors ({s.seconds * 1000:.0f} ms)")
+    print(f"           {s.rows} frames over {duration:.2f} s{rate}, {robot.sensor_count} sensors ({s.seconds * 1000:.0f} ms)")
     print(f"  G        {g_range} mm (in the base frame P0)")
     print(f"  joints   max |theta_x| {s.max_abs_joint_deg[0]:.1f} deg, max |theta_y| {s.max_abs_joint_deg[1]:.1f} deg")
     print(f"  twist    max |twist| {abs(s.max_twist_deg):.2f} deg on joint {s.max_twist_joint} at t_s {s.max_twist_t_s:g}")

@@ -39,12 +39,12 @@ class CsvError(ValueError):
 
 def euler_columns(robot: Robot) -> list[str]:
     """Names of the Euler angle columns s0_roll_deg .. sN_yaw_deg, in sensor order."""
-    return [f"s{i}_{s}" for i in range(robot.sensors) for s in EULER_SUFFIXES]
+    return [f"s{i}_{s}" for i in range(robot.sensor_count) for s in EULER_SUFFIXES]
 
 
 def quaternion_columns(robot: Robot) -> list[str]:
     """Names of the quaternion columns s0_qw .. sN_qz, in sensor order."""
-    return [f"s{i}_{s}" for i in range(robot.sensors) for s in QUATERNION_SUFFIXES]
+    return [f"s{i}_{s}" for i in range(robot.sensor_count) for s in QUATERNION_SUFFIXES]
 
 
 def angles_header(robot: Robot) -> list[str]:
@@ -146,7 +146,7 @@ class AnglesReader:
             index.setdefault(name, c)
 
         sensors_in_file = {i for i in map(_sensor_index, names) if i is not None}
-        need = self.robot.sensors
+        need = self.robot.sensor_count
         if sensors_in_file and max(sensors_in_file) + 1 != need:
             top = max(sensors_in_file)
             raise self._error(1, f"the file has columns for {top + 1} sensors (s0..s{top}) but robot "
@@ -206,7 +206,7 @@ class AnglesReader:
             lines = [lines[k] for k in keep]
             line_numbers = line_numbers[keep]
             if not lines:
-                return AnglesChunk(np.empty(0), np.empty((0, self.robot.sensors, self._width)), line_numbers)
+                return AnglesChunk(np.empty(0), np.empty((0, self.robot.sensor_count, self._width)), line_numbers)
         try:
             table = np.loadtxt(lines, delimiter=",", usecols=self._usecols, dtype=np.float64,
                                comments=None, quotechar=None, ndmin=2)
@@ -215,7 +215,7 @@ class AnglesReader:
         if not np.isfinite(table).all():
             self._raise_first_problem(lines, int(line_numbers[0]), line_numbers)
         t_s = np.ascontiguousarray(table[:, 0])
-        angles = np.ascontiguousarray(table[:, 1:]).reshape(len(table), self.robot.sensors, self._width)
+        angles = np.ascontiguousarray(table[:, 1:]).reshape(len(table), self.robot.sensor_count, self._width)
         if self.kind == "quaternion":
             self._check_norms(angles, line_numbers)
         return AnglesChunk(t_s, angles, line_numbers)

@@ -30,6 +30,22 @@ class Tool:
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  # ZYX, like the sensors
 
 
+@dataclass(frozen=True)
+class Sensor:
+    """One IMU: the platform it sits on, how it is reached, and how it is mounted.
+
+    node: snakesense CAN node id (docs/can.md); port: serial port of a WT901 on USB;
+    can_id: CAN id of a WitMotion CAN sensor; rpy_deg: platform_from_sensor, ZYX degrees
+    (zeros: the sensor's axes are the platform's).
+    """
+
+    platform: int
+    node: int | None = None
+    port: str | None = None
+    can_id: int | None = None
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
 class Shape:
     """Results of the pipeline for one frame or T frames, as numpy views of one buffer.
 
@@ -112,6 +128,7 @@ class Robot:
     tool: Tool = field(default_factory=Tool)
     name: str = "robot"
     joint_limit_deg: float = 90.0
+    sensors: tuple[Sensor, ...] = ()  # default: sensor i is CAN node i on platform Pi, mounted square
     _kin: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -136,8 +153,20 @@ class Robot:
         if not (math.isfinite(self.joint_limit_deg) and 0 < self.joint_limit_deg <= 180):
             raise ValueError(f"joint_limit_deg must be in (0, 180], got {self.joint_limit_deg}")
         object.__setattr__(self, "tool", tool)
+        sensors = tuple(self.sensors) or tuple(Sensor(i, node=i) for i in range(self.modules + 1))
+        platforms = sorted(s.platform for s in sensors)
+        if platforms != list(range(self.modules + 1)):
+            raise ValueError(f"sensors must name each platform 0..{self.modules} once, got platforms {platforms}")
+        sensors = tuple(sorted((Sensor(s.platform, s.node, s.port, s.can_id, tuple(float(v) for v in s.rpy_deg))
+                                for s in sensors), key=lambda s: s.platform))
+        for s in sensors:
+            if len(s.rpy_deg) != 3 or not all(math.isfinite(v) for v in s.rpy_deg):
+                raise ValueError(f"sensor on platform {s.platform}: rpy_deg must be 3 finite numbers, got {s.rpy_deg}")
+        object.__setattr__(self, "sensors", sensors)
         kin = _core.Kinematics(self.modules, self.joint_order, list(self.d1_mm), list(self.d2_mm),
                                list(tool.xyz_mm), list(tool.rpy_deg))
+        for s in sensors:
+            kin.set_mounting(s.platform, list(s.rpy_deg))
         object.__setattr__(self, "_kin", kin)
 
     # ---- construction ----
@@ -150,7 +179,7 @@ class Robot:
         return robot_from_toml(path)
 
     @property
-    def sensors(self) -> int:
+    def sensor_count(self) -> int:
         """Number of IMUs: one per platform P0..Pn."""
         return self.modules + 1
 

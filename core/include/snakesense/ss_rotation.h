@@ -70,6 +70,9 @@ void ss_matrix_relative(const ss_real world_from_lower[9], const ss_real world_f
 /** c = a * b for row-major 3x3 matrices; c must not alias a or b. */
 void ss_matrix_multiply(const ss_real a[9], const ss_real b[9], ss_real c[9]);
 
+/** c = a * b^T for row-major 3x3 matrices; c must not alias a or b. */
+void ss_matrix_multiply_transposed(const ss_real a[9], const ss_real b[9], ss_real c[9]);
+
 #ifdef __cplusplus
 }
 #endif

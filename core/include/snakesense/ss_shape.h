@@ -51,6 +51,9 @@ typedef struct {
     ss_real d2_mm[SS_MAX_MODULES]; /**< per module j-1: joint centre to upper platform, mm */
     ss_real tool_xyz_mm[3];        /**< G's origin in Pn, mm */
     ss_real pn_from_g[9];          /**< G's orientation in Pn, row-major rotation */
+    /** Per platform 0..n: how its sensor is mounted, platform_from_sensor (row-major). */
+    ss_real platform_from_sensor[SS_MAX_MODULES + 1][9];
+    unsigned char mounted[SS_MAX_MODULES + 1]; /**< 0: sensor axes are the platform's (identity) */
 } ss_robot;
 
 /** Check settings and fill robot. @return SS_ERROR_ARGUMENT / SS_ERROR_RANGE / SS_ERROR_NOT_FINITE on bad settings. */
@@ -58,6 +61,14 @@ ss_status ss_robot_initialise(ss_robot *robot, const ss_robot_settings *settings
 
 /** Give module `module` (1..n) its own lengths, in mm (>= 0, finite). */
 ss_status ss_robot_set_module(ss_robot *robot, int module, ss_real d1_mm, ss_real d2_mm);
+
+/**
+ * Declare how platform `platform` (0..n)'s sensor is mounted: the sensor's orientation
+ * relative to the platform, platform_from_sensor = Rz(yaw) Ry(pitch) Rx(roll), degrees.
+ * The pipeline then uses world_from_platform = world_from_sensor * platform_from_sensor^T.
+ * All zeros (the default after ss_robot_initialise) means the axes coincide.
+ */
+ss_status ss_robot_set_mounting(ss_robot *robot, int platform, const ss_real rpy_deg[3]);
 
 /**
  * Where the results of one frame go: caller-owned arrays, row-major.
@@ -80,7 +91,8 @@ typedef struct {
 ss_status ss_forward(const ss_robot *robot, const ss_real *joint_deg, const ss_shape *out);
 
 /**
- * The whole pipeline for one frame: n+1 sensor orientations (world_from_Pi, i = 0..n) to
+ * The whole pipeline for one frame: n+1 sensor orientations (world_from_sensor of platforms
+ * i = 0..n, corrected by the mounting of ss_robot_set_mounting) to
  * joint angles, residual twists and the poses of P1..Pn and G in P0.
  * @param euler_deg [n+1][3] WT901 {roll, pitch, yaw} of platforms P0..Pn, degrees.
  * @return SS_ERROR_NOT_FINITE if any input is NaN/inf (outputs then unspecified).
@@ -90,8 +102,8 @@ ss_status ss_shape_from_euler(const ss_robot *robot, const ss_real *euler_deg, c
 /** As ss_shape_from_euler with unit quaternions {w, x, y, z} [n+1][4] (normalised; see ss_matrix_from_quaternion). */
 ss_status ss_shape_from_quaternion(const ss_robot *robot, const ss_real *wxyz, const ss_shape *out);
 
-/** As ss_shape_from_euler with rotation matrices world_from_Pi [n+1][9]. */
-ss_status ss_shape_from_matrix(const ss_robot *robot, const ss_real *world_from_platform, const ss_shape *out);
+/** As ss_shape_from_euler with rotation matrices world_from_sensor [n+1][9]. */
+ss_status ss_shape_from_matrix(const ss_robot *robot, const ss_real *world_from_sensor, const ss_shape *out);
 
 /**
  * Batch versions over `frames` frames laid out one after the other
