@@ -575,6 +575,35 @@ static void compare_outputs(const case_data *c, const char *path, const outputs 
            path, wj.max, wt.max, wx.max, wr.max, wm.max);
 }
 
+typedef ss_status (*single_fn)(const ss_robot *, const ss_real *, const ss_shape *);
+typedef ss_status (*batch_fn)(const ss_robot *, size_t, const ss_real *, const ss_shape *, size_t *);
+
+/* One input encoding of a case (width values per sensor), per frame and as one batch, against the expected outputs. */
+static void run_input(const case_data *c, outputs *o, const tolerances *tol, const char *name, single_fn single,
+                      batch_fn batch, const ss_real *in, int width) {
+    const int b = c->n + 1, frames = c->frames;
+    char what[64];
+    int f, bad, bad_frame;
+    size_t failed;
+    ss_status st;
+    ss_shape s0;
+    outputs_clear(o);
+    for (f = 0, bad = 0, bad_frame = -1; f < frames; ++f) {
+        const ss_shape s = shape_at(o, f);
+        st = single(&c->robot, in + (size_t)f * (size_t)b * (size_t)width, &s);
+        if (st != SS_OK && !bad++) bad_frame = f;
+    }
+    check(bad == 0, "%s %s per frame: %d frames failed (first %d)", c->name, name, bad, bad_frame);
+    compare_outputs(c, name, o, 0, frames, tol);
+    outputs_clear(o);
+    s0 = shape_at(o, 0);
+    st = batch(&c->robot, (size_t)frames, in, &s0, &failed);
+    check(st == SS_OK && failed == (size_t)frames, "%s %s batch: status %d, failed_frame %lu of %d", c->name, name,
+          (int)st, (unsigned long)failed, frames);
+    snprintf(what, sizeof what, "%s_batch", name);
+    compare_outputs(c, what, o, 0, frames, tol);
+}
+
 static void run_case(const case_data *c) {
     const int n = c->n, b = n + 1, frames = c->frames;
     const tolerances tol = case_tolerances(n, c->total_length_mm);
@@ -587,41 +616,12 @@ static void run_case(const case_data *c) {
     ss_shape s0;
     outputs_alloc(&o, n, frames);
 
-    /* Euler angles, frame by frame and as one batch */
+    /* Euler angles, then quaternions (random signs, some not of unit norm): frame by frame and as one batch */
     to_real(c->euler, in, frames * b * 3);
-    outputs_clear(&o);
-    for (f = 0, bad = 0, bad_frame = -1; f < frames; ++f) {
-        const ss_shape s = shape_at(&o, f);
-        st = ss_shape_from_euler(&c->robot, in + (size_t)f * (size_t)b * 3, &s);
-        if (st != SS_OK && !bad++) bad_frame = f;
-    }
-    check(bad == 0, "%s ss_shape_from_euler: %d frames failed (first %d)", c->name, bad, bad_frame);
-    compare_outputs(c, "euler", &o, 0, frames, &tol);
-    outputs_clear(&o);
-    s0 = shape_at(&o, 0);
-    st = ss_shape_from_euler_batch(&c->robot, (size_t)frames, in, &s0, &failed);
-    check(st == SS_OK && failed == (size_t)frames, "%s ss_shape_from_euler_batch: status %d, failed_frame %lu of %d",
-          c->name, (int)st, (unsigned long)failed, frames);
-    compare_outputs(c, "euler_batch", &o, 0, frames, &tol);
-
-    /* quaternions (random signs, some not of unit norm) */
+    run_input(c, &o, &tol, "euler", ss_shape_from_euler, ss_shape_from_euler_batch, in, 3);
     if (c->quat != NULL) {
         to_real(c->quat, in, frames * b * 4);
-        outputs_clear(&o);
-        for (f = 0, bad = 0, bad_frame = -1; f < frames; ++f) {
-            const ss_shape s = shape_at(&o, f);
-            st = ss_shape_from_quaternion(&c->robot, in + (size_t)f * (size_t)b * 4, &s);
-            if (st != SS_OK && !bad++) bad_frame = f;
-        }
-        check(bad == 0, "%s ss_shape_from_quaternion: %d frames failed (first %d)", c->name, bad, bad_frame);
-        compare_outputs(c, "quaternion", &o, 0, frames, &tol);
-        outputs_clear(&o);
-        s0 = shape_at(&o, 0);
-        st = ss_shape_from_quaternion_batch(&c->robot, (size_t)frames, in, &s0, &failed);
-        check(st == SS_OK && failed == (size_t)frames,
-              "%s ss_shape_from_quaternion_batch: status %d, failed_frame %lu of %d", c->name, (int)st,
-              (unsigned long)failed, frames);
-        compare_outputs(c, "quaternion_batch", &o, 0, frames, &tol);
+        run_input(c, &o, &tol, "quaternion", ss_shape_from_quaternion, ss_shape_from_quaternion_batch, in, 4);
     }
 
     /* forward kinematics of the true joint angles */
