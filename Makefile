@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 DEPS   := $(VENV)/.deps-installed
 JOBS   ?= 2
 
-.PHONY: demo test test-c test-py install bench clean
+.PHONY: demo test test-c test-fuzz test-py install bench clean
 
 # The virtual environment with the build tools and every runtime and test dependency.
 $(DEPS): pyproject.toml
@@ -22,16 +22,20 @@ install: $(DEPS)
 demo: install
 	$(VENV)/bin/snakesense demo
 
-# The C core's own tests (double and float builds, under ASan/UBSan), then the Python suite.
+# The C core's and the node firmware's tests (double and float builds, under ASan/UBSan).
 test-c:
 	cmake -S . -B build/ctest -G Ninja -DSS_BUILD_TESTS=ON -DSS_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug >/dev/null
 	cmake --build build/ctest -j$(JOBS)
 	ctest --test-dir build/ctest --output-on-failure --no-tests=error
 
+# The WT901/CAN parsers under libFuzzer with ASan/UBSan for a bounded time (installs clang if missing).
+test-fuzz:
+	FUZZ_SECONDS=$${FUZZ_SECONDS:-60} core/fuzz/run.sh
+
 test-py: install
 	$(PY) -m pytest -q
 
-test: test-c test-py
+test: test-c test-fuzz test-py
 
 bench: install
 	$(PY) bench/run.py

@@ -3,7 +3,9 @@ set(SS_CORE_SOURCES
     src/ss_types.c
     src/ss_rotation.c
     src/ss_joint.c
-    src/ss_shape.c)
+    src/ss_shape.c
+    src/ss_wt901.c
+    src/ss_can.c)
 
 function(ss_add_core target)
   add_library(${target} STATIC ${SS_CORE_SOURCES})
@@ -39,5 +41,17 @@ if(SS_BUILD_TESTS)
     set_target_properties(test_${variant} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
     target_compile_definitions(test_${variant} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
     add_test(NAME ${variant} COMMAND test_${variant})
+  endforeach()
+  # WT901 and CAN codecs (tests/test_sensors.c), both precisions: ctest names sensors, sensors_float.
+  foreach(variant core core_float)
+    string(REPLACE "core" "sensors" name ${variant})
+    add_executable(test_${name} tests/test_sensors.c)
+    target_link_libraries(test_${name} PRIVATE snakesense_${variant})
+    set_target_properties(test_${name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+    if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+      target_compile_options(test_${name} PRIVATE -Wall -Wextra -Wpedantic -Wshadow)
+    endif()
+    target_compile_definitions(test_${name} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
+    add_test(NAME ${name} COMMAND test_${name})
   endforeach()
 endif()

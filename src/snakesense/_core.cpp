@@ -257,6 +257,8 @@ nb::bytes format_rows(nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::d
 
 }  // namespace
 
+void bind_sensors(nb::module_ &m);
+
 NB_MODULE(_core, m) {
     m.doc() = "snakesense C core (private; use snakesense.Robot)";
     m.attr("MAX_MODULES") = SS_MAX_MODULES;
@@ -302,4 +304,5 @@ NB_MODULE(_core, m) {
         ss_euler_deg_from_matrix(r.data(), rpy.data());
         return rpy;
     });
+    bind_sensors(m);
 }

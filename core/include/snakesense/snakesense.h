@@ -7,14 +7,18 @@
  *  - ss_rotation.h  ss_matrix_* / ss_euler_* / ss_quaternion_*: rotation conversions
  *  - ss_joint.h     ss_joint_*: universal-joint angles and residual twist
  *  - ss_shape.h     ss_robot_*, ss_forward*, ss_shape_*: kinematics and the pipeline
+ *  - ss_wt901.h     ss_wt901_*: the WT901 serial protocol (streaming parser, command encoder)
+ *  - ss_can.h       ss_can_*: the snakesense CAN protocol and WitMotion CAN frames
  */
 #ifndef SNAKESENSE_H
 #define SNAKESENSE_H
 
+#include "ss_can.h"
 #include "ss_joint.h"
 #include "ss_rotation.h"
 #include "ss_shape.h"
 #include "ss_types.h"
+#include "ss_wt901.h"
 
 #define SS_VERSION_MAJOR 0
 #define SS_VERSION_MINOR 1
