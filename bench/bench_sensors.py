@@ -229,9 +229,9 @@ def assembler_latency(seconds: float) -> dict:
             "stage_us": receive_stage_costs()}
 
 
-def receive_stage_costs(frames_count: int = 21000) -> dict:
-    """Per-frame CPU of the receive path without thread hand-offs: python-can's recv from a
-    filled virtual-bus queue, CanDecoder.decode_message, FrameAssembler.add; FrameAssembler.frame."""
+def receive_stage_costs(frames_count: int = 21000, repeats: int = 5) -> dict:
+    """Per-frame CPU of the receive path without thread hand-offs (best of ``repeats``): python-can's
+    recv from a filled virtual-bus queue, CanDecoder.decode_message, FrameAssembler.add; FrameAssembler.frame."""
     import uuid
 
     import can
@@ -245,28 +245,30 @@ def receive_stage_costs(frames_count: int = 21000) -> dict:
             for k in range(frames_count // NODES) for node in range(NODES)
             for i, d in [_core.can_pack("euler", node, [node, -node, k], k % 256, 0)]]
     n = len(msgs)
-    channel = uuid.uuid4().hex
-    with can.Bus(interface="virtual", channel=channel) as tx, can.Bus(interface="virtual", channel=channel) as rx:
-        for m in msgs:
-            tx.send(m)
+    best = {"recv": np.inf, "decode": np.inf, "add": np.inf, "frame": np.inf}
+    for _ in range(repeats):
+        channel = uuid.uuid4().hex
+        with can.Bus(interface="virtual", channel=channel) as tx, can.Bus(interface="virtual", channel=channel) as rx:
+            for m in msgs:
+                tx.send(m)
+            start = time.perf_counter()
+            got = [rx.recv(0.0) for _ in range(n)]
+            best["recv"] = min(best["recv"], (time.perf_counter() - start) / n * 1e6)
+        decoder, samples = CanDecoder(robot, {}), []
         start = time.perf_counter()
-        got = [rx.recv(0.0) for _ in range(n)]
-        recv_us = (time.perf_counter() - start) / n * 1e6
-    decoder, samples = CanDecoder(robot, {}), []
-    start = time.perf_counter()
-    for m in got:
-        decoder.decode_message(m, 1.0, samples)
-    decode_us = (time.perf_counter() - start) / n * 1e6
-    assembler = FrameAssembler(robot, RATE_HZ)
-    start = time.perf_counter()
-    for smp in samples:
-        assembler.add(smp)
-    add_us = (time.perf_counter() - start) / n * 1e6
-    start = time.perf_counter()
-    for k in range(1000):
-        assembler.frame(2.0 + k / RATE_HZ)
-    frame_us = (time.perf_counter() - start) / 1000 * 1e6
-    return {"recv": recv_us, "decode": decode_us, "add": add_us, "frame": frame_us}
+        for m in got:
+            decoder.decode_message(m, 1.0, samples)
+        best["decode"] = min(best["decode"], (time.perf_counter() - start) / n * 1e6)
+        assembler = FrameAssembler(robot, RATE_HZ)
+        start = time.perf_counter()
+        for smp in samples:
+            assembler.add(smp)
+        best["add"] = min(best["add"], (time.perf_counter() - start) / n * 1e6)
+        start = time.perf_counter()
+        for k in range(1000):
+            assembler.frame(2.0 + k / RATE_HZ)
+        best["frame"] = min(best["frame"], (time.perf_counter() - start) / 1000 * 1e6)
+    return best
 
 
 def convert_rate(seconds: float, repeats: int) -> dict:
@@ -397,15 +399,16 @@ def markdown(r: dict) -> str:
         "|---|---|",
         f"| added by the assembler: sample arrival -> the frame holding it | {q(a['added_ms'])} "
         f"(mean {a['added_mean_ms']:.2f}) |",
-        f"| send on the bus -> the frame holding it | {q(a['end_to_end_ms'])} |",
+        f"| send on the bus -> the frame holding it (the sender's clock) | {q(a['end_to_end_ms'])} |",
         f"| frame built after its tick (schedule of the first frame) | {q(a['frame_late_ms'])} |",
         "",
         f"The added latency is the wait for the next tick, uniform over one period ({1000 / RATE_HZ:g} ms) for "
-        "unsynchronised nodes, plus how late the frame is built.",
+        "unsynchronised nodes, plus how late the frame is built. A sample's arrival is the bus's receive "
+        "timestamp (on the virtual bus: when it was sent), so the two rows differ only by clock readings.",
         "",
         f"CPU: the receiving thread used **{a['cpu_percent']:.1f}% of one core** (python-can receive, decode, "
         f"assemble, {RATE_HZ:g} frames/s, and the wake-ups and GIL hand-offs with the sender thread in the "
-        f"same process). The same work without hand-offs: recv {st['recv']:.2f} + decode {st['decode']:.2f} + "
+        f"same process). The same work without hand-offs (best of 5): recv {st['recv']:.2f} + decode {st['decode']:.2f} + "
         f"add {st['add']:.2f} µs per CAN frame, {st['frame']:.1f} µs per assembled frame -> "
         f"**{100 * budget / 1e6:.2f}% of one core** at {NODES} nodes x {RATE_HZ:g} Hz.",
         "",

@@ -8,8 +8,11 @@
 Conventions: docs/conventions.md. File formats: docs/formats.md.
 """
 
+from .assembler import Frame, FrameAssembler, frames
 from .csvio import CsvError
 from .robot import JOINT_ORDERS, Robot, RobotFileError, Sensor, Shape, Tool
+from .sources import Sample, Source, SourceError, open_source
 
-__all__ = ["CsvError", "JOINT_ORDERS", "Robot", "RobotFileError", "Sensor", "Shape", "Tool", "__version__"]
+__all__ = ["CsvError", "Frame", "FrameAssembler", "JOINT_ORDERS", "Robot", "RobotFileError", "Sample", "Sensor", "Shape",
+           "Source", "SourceError", "Tool", "__version__", "frames", "open_source"]
 __version__ = "0.1.0"

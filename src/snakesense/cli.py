@@ -1,8 +1,9 @@
-"""The ``snakesense`` command line: shape, urdf and demo."""
+"""The ``snakesense`` command line: shape, urdf, demo, record, convert and sensors."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -13,8 +14,10 @@ import numpy as np
 
 import snakesense
 
+from .assembler import DEFAULT_MAX_AGE_MS
 from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_columns
 from .robot import Robot, RobotFileError
+from . import wt901_tool
 
 CONVENTIONS = """\
 units and conventions:
@@ -172,6 +175,73 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+SOURCES_HELP = """\
+sources (--source):
+  can:INTERFACE:CHANNEL[@BITRATE]  a CAN bus through python-can, e.g. can:socketcan:can0,
+                                   can:pcan:PCAN_USBBUS1@1M, can:virtual:bench (default 1 Mbit/s
+                                   where the program sets the bit rate)
+  serial:PORT[,PORT...]            one WT901 per serial port, e.g. serial:/dev/ttyUSB0,/dev/ttyUSB1
+  replay:FILE                      a recording: .log .asc .blf .trc (python-can), .wt901, .csv
+The snakesense CAN protocol, WitMotion CAN sensors and bus load: docs/can.md."""
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from .capture import record
+
+    robot = Robot.from_toml(args.robot) if args.robot else None
+
+    def started() -> None:
+        if not args.quiet:
+            print(f"snakesense: recording {args.source} to {args.output}; Ctrl-C to stop", file=sys.stderr,
+                  flush=True)
+
+    stats = record(args.source, args.output, seconds=args.seconds, robot=robot, fast=args.fast,
+                   overwrite=args.overwrite, started=started)
+    if not args.quiet:
+        what = f"{stats.bytes} bytes" if args.source.startswith("serial:") else f"{stats.frames} frames"
+        problems = ", ".join(f"{k} {v}" for k, v in stats.counters.items() if v)
+        print(f"snakesense: recorded {what} in {stats.seconds:.1f} s to {args.output}"
+              f"{f' ({problems})' if problems else ''}", file=sys.stderr)
+    return 0
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from .capture import convert
+
+    robot = Robot.from_toml(args.robot)
+    s = convert(args.capture, robot, args.output, rate_hz=args.rate, max_age_ms=args.max_age_ms,
+                progress=False if args.quiet else None)
+    if not args.quiet:
+        def per_sensor(values: np.ndarray) -> str:
+            return ", ".join(f"P{p} {int(v)}" for p, v in enumerate(values) if v) or "none"
+
+        counts = ", ".join(f"{k} {v}" for k, v in s.counters.items() if v)
+        print(f"snakesense: {s.rows} rows at {args.rate:g} Hz (t_s {s.t_first_s:.3f} .. {s.t_last_s:.3f}) in "
+              f"{s.seconds:.2f} s; {s.skipped_leading} frames before every sensor was heard skipped; rows with "
+              f"a stale sensor: {s.stale_rows} ({per_sensor(s.stale_per_sensor)}); drops: {per_sensor(s.drops)}; "
+              f"source: {counts or 'no counts'}; wrote {args.output}", file=sys.stderr)
+    return 0
+
+
+def _cmd_sensors(args: argparse.Namespace) -> int:
+    from .capture import watch_sensors
+
+    robot = Robot.from_toml(args.robot) if args.robot else None
+    watch_sensors(args.source, robot, sys.stdout, seconds=args.seconds, rate_hz=args.rate,
+                  max_age_ms=args.max_age_ms, fast=args.fast)
+    return 0
+
+
 def _threads(text: str) -> int:
     try:
         value = int(text)
@@ -216,6 +286,58 @@ def build_parser() -> argparse.ArgumentParser:
                                    "current directory and print a summary.",
                        epilog=CONVENTIONS)
     p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("record", formatter_class=fmt, help="record a CAN bus or serial sensors to a file",
+                       description="Record the raw frames of a CAN source to a python-can log (the format "
+                                   "by the suffix: .log candump -L, .asc, .blf, .trc), or the bytes of a "
+                                   "serial source to a WT901 capture (.wt901), until Ctrl-C, SIGTERM or "
+                                   "--seconds. The file is closed properly on every stop: complete and "
+                                   "readable.\n\n" + SOURCES_HELP,
+                       epilog=CONVENTIONS)
+    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:LOG (see above)")
+    p.add_argument("-o", "--output", required=True, metavar="capture.log", help="the recording (not replaced "
+                   "unless --overwrite)")
+    p.add_argument("--seconds", type=_positive, metavar="N", help="stop after N seconds")
+    p.add_argument("--robot", metavar="ROBOT.toml", help="robot description (serial: maps ports to platforms)")
+    p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible, not in real time")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    p.add_argument("--quiet", action="store_true", help="no messages")
+    p.set_defaults(func=_cmd_record)
+
+    p = sub.add_parser("convert", formatter_class=fmt, help="CAN log or WT901 capture -> sensor angles CSV",
+                       description="Assemble the frames of a recording at --rate and write ANGLES.csv (t_s, "
+                                   "si_roll_deg, si_pitch_deg, si_yaw_deg for every sensor i; docs/formats.md), "
+                                   "one row per frame, starting when every sensor has been heard. A stale "
+                                   "sensor (no orientation for --max-age-ms) keeps its last angles; such rows "
+                                   "are counted in the summary. The output appears only when complete.",
+                       epilog=CONVENTIONS)
+    p.add_argument("capture", metavar="CAPTURE", help="a python-can log (.log, .asc, .blf, .trc) or a WT901 "
+                   "capture (.wt901, .bin)")
+    p.add_argument("--robot", required=True, metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("-o", "--output", required=True, metavar="ANGLES.csv", help="output CSV (replaced atomically)")
+    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ", help="frame rate (default 100 Hz)")
+    p.add_argument("--max-age-ms", type=_positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
+                   help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+    p.set_defaults(func=_cmd_convert)
+
+    p = sub.add_parser("sensors", formatter_class=fmt, help="live table of the sensors of a source",
+                       description="Show every sensor's state (ok, stale, missing), orientation rate, age of "
+                                   "its latest orientation, samples, counter drops, checksum errors and "
+                                   "status flags, about twice a second (redrawn on a terminal, plain lines "
+                                   "otherwise), until Ctrl-C, --seconds or the end of a replay. Without "
+                                   "--robot, sensor i is CAN node i and only sensors heard are shown.\n\n"
+                                   + SOURCES_HELP,
+                       epilog=CONVENTIONS)
+    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:FILE (see above)")
+    p.add_argument("--robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("--seconds", type=_positive, metavar="N", help="stop after N seconds")
+    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ", help="frame rate (default 100 Hz)")
+    p.add_argument("--max-age-ms", type=_positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
+                   help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+    p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible")
+    p.set_defaults(func=_cmd_sensors)
+    wt901_tool.register(sub)
     return parser
 
 

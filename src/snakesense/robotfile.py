@@ -11,6 +11,15 @@
     rpy_deg = [0, 0, 0]      # ZYX roll, pitch, yaw like the sensors
     [[module]]               # optional, module 1, 2, ... in order: per-module lengths
     d1_mm = 30.0
+    [[sensors]]              # optional: one table per platform 0..n, any order
+    platform = 0             # required, 0..modules
+    node = 0                 # snakesense CAN node id 0..63 (default: the platform, if <= 63)
+    port = "/dev/ttyUSB0"    # serial port of a WT901 on USB (serial: sources)
+    can_id = 0x50            # 11-bit CAN id of a WitMotion CAN sensor (not 0x100..0x1FF)
+    rpy_deg = [0, 0, 0]      # mounting rotation platform_from_sensor, ZYX like the sensors
+
+Without [[sensors]], sensor i is CAN node i on platform Pi, mounted square. With it,
+every platform appears exactly once and node ids, ports and can_ids are unique.
 
 Every problem raises RobotFileError (a ValueError) naming the file and the key.
 """
@@ -24,11 +33,15 @@ from pathlib import Path
 from typing import Any
 
 from . import _core
-from .robot import JOINT_ORDERS, Robot, RobotFileError, Tool
+from .robot import JOINT_ORDERS, Robot, RobotFileError, Sensor, Tool
 
-_TOP_KEYS = ("name", "modules", "d1_mm", "d2_mm", "joint_order", "joint_limit_deg", "tool", "module")
+_TOP_KEYS = ("name", "modules", "d1_mm", "d2_mm", "joint_order", "joint_limit_deg", "tool", "module", "sensors")
 _TOOL_KEYS = ("xyz_mm", "rpy_deg")
 _MODULE_KEYS = ("d1_mm", "d2_mm")
+_SENSOR_KEYS = ("platform", "node", "port", "can_id", "rpy_deg")
+MAX_NODE = 63                           # snakesense CAN node ids 0..63 (docs/can.md)
+MAX_CAN_ID = 0x7FF                      # standard 11-bit CAN ids
+SNAKESENSE_CAN_IDS = range(0x100, 0x200)  # 0x100 + k .. 0x1C0 + k: the snakesense protocol's own ids
 _REQUIRED = {
     "modules": f"number of 2-DoF modules, an integer 1..{_core.MAX_MODULES}",
     "d1_mm": "lower platform to U-joint centre, mm",
@@ -64,6 +77,13 @@ class _Checker:
             got = repr(v) if _is_number(v) else f"{_type_name(v)} {v!r}"
             raise self.error(where, f"key '{key}' must be a number >= 0 mm, got {got}")
         return float(v)
+
+    def integer(self, table: dict, key: str, lo: int, hi: int, where: str, meaning: str) -> int:
+        v = table[key]
+        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+            got = repr(v) if _is_number(v) else f"{_type_name(v)} {v!r}"
+            raise self.error(where, f"key '{key}' must be an integer {lo}..{hi} ({meaning}), got {got}")
+        return v
 
     def triple(self, table: dict, key: str, unit: str, where: str) -> tuple[float, float, float]:
         v = table[key]
@@ -124,11 +144,65 @@ def robot_from_dict(data: dict, source: str = "<dict>") -> Robot:
         if "d2_mm" in table:
             d2_mm[j - 1] = c.length(table, "d2_mm", where)
 
+    sensors = _sensors(c, data.get("sensors"), modules) if "sensors" in data else ()
+
     try:
         return Robot(modules=modules, d1_mm=d1_mm, d2_mm=d2_mm, joint_order=joint_order, tool=tool,
-                     name=name, joint_limit_deg=float(joint_limit_deg))
+                     name=name, joint_limit_deg=float(joint_limit_deg), sensors=sensors)
     except ValueError as e:  # anything the model itself rejects
         raise c.error("", str(e)) from None
+
+
+def _sensors(c: _Checker, tables: Any, modules: int) -> tuple[Sensor, ...]:
+    """The [[sensors]] tables: each platform 0..modules once; node ids, ports and can_ids unique."""
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise c.error("", "key 'sensors' must be an array of tables, written [[sensors]]")
+    sensors: list[Sensor] = []
+    owner: dict[tuple[str, Any], str] = {}  # (key, value) -> which table has it, for duplicate errors
+
+    def claim(key: str, value: Any, shown: str, where: str, defaulted: bool = False) -> None:
+        if (key, value) in owner:
+            raise c.error(where, f"{key} {shown}{' (the default: the platform)' if defaulted else ''} is "
+                                 f"already used by {owner[key, value]}; {key}s must be unique")
+        owner[key, value] = where.rstrip(": ")
+
+    for k, table in enumerate(tables, 1):
+        where = f"[[sensors]] {k}: "
+        c.unknown_keys(table, _SENSOR_KEYS, where)
+        if "platform" not in table:
+            raise c.error(where, f"missing key 'platform' (the platform 0..{modules} the sensor sits on)")
+        platform = c.integer(table, "platform", 0, modules, where, f"modules = {modules}")
+        if ("platform", platform) in owner:
+            raise c.error(where, f"platform {platform} is already given by {owner['platform', platform]}; "
+                                 "each platform has one sensor")
+        owner["platform", platform] = f"[[sensors]] {k}"
+        if "node" in table:
+            node: int | None = c.integer(table, "node", 0, MAX_NODE, where, "snakesense CAN node id")
+        else:
+            node = platform if platform <= MAX_NODE else None
+        port = table.get("port")
+        if port is not None and (not isinstance(port, str) or not port.strip()):
+            raise c.error(where, f"key 'port' must be a non-empty string (a serial port), got {port!r}")
+        can_id = None
+        if "can_id" in table:
+            can_id = c.integer(table, "can_id", 0, MAX_CAN_ID, where, "11-bit CAN id of a WitMotion CAN sensor")
+            if can_id in SNAKESENSE_CAN_IDS:
+                raise c.error(where, f"key 'can_id' 0x{can_id:03X} is in 0x100..0x1FF, the snakesense "
+                                     "protocol's own ids (docs/can.md); give the WitMotion sensor another id")
+        rpy_deg = c.triple(table, "rpy_deg", "degrees", where) if "rpy_deg" in table else (0.0, 0.0, 0.0)
+        if node is not None:
+            claim("node", node, str(node), f"[[sensors]] {k} (platform {platform}): ", "node" not in table)
+        if port is not None:
+            claim("port", port, repr(port), f"[[sensors]] {k} (platform {platform}): ")
+        if can_id is not None:
+            claim("can_id", can_id, f"0x{can_id:03X}", f"[[sensors]] {k} (platform {platform}): ")
+        sensors.append(Sensor(platform, node, port, can_id, rpy_deg))
+    missing = [p for p in range(modules + 1) if ("platform", p) not in owner]
+    if missing:
+        listed = ", ".join(map(str, missing))
+        raise c.error("", f"[[sensors]]: no table for platform{'s' if len(missing) > 1 else ''} {listed}; "
+                          f"with [[sensors]] every platform 0..{modules} needs exactly one")
+    return tuple(sorted(sensors, key=lambda s: s.platform))
 
 
 def robot_from_toml(path: str | Path) -> Robot:
