@@ -3,6 +3,7 @@
     .venv/bin/python bench/run.py            # full run: n = 4, 10, 20, 50 and the CLI
     .venv/bin/python bench/run.py --quick    # fewer repeats, smaller batches and recording
     .venv/bin/python bench/run.py --cli      # only the CLI timing
+    .venv/bin/python bench/run.py --no-sensors  # skip the sensor network (bench/bench_sensors.py)
 
 For each n: per-frame latency of robot.shape(e, out=out) from Python, of the C core
 (bench/bench_core.c, built here with the package's flags), of Pinocchio's
@@ -296,10 +297,18 @@ def cli_markdown(cli: dict) -> str:
             f"(`snakesense --version`: {cli['startup_seconds']['min']:.2f} s).")
 
 
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
 def write_results(name: str, markdown: str, data: dict) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / f"{name}.md").write_text(markdown + "\n")
-    (RESULTS / f"{name}.json").write_text(json.dumps(data, indent=2) + "\n")
+    (RESULTS / f"{name}.json").write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
     print(f"\nbench: wrote {RESULTS / f'{name}.md'} and {RESULTS / f'{name}.json'}")
 
 
@@ -308,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, T = 10,000, a 6-minute CLI recording")
     ap.add_argument("--cli", action="store_true", help="only time the CLI on the generated recording")
     ap.add_argument("--no-cli", action="store_true", help="skip the CLI timing")
+    ap.add_argument("--no-sensors", action="store_true", help="skip the sensor-network benchmark (bench_sensors.py)")
     args = ap.parse_args(argv)
     repeats, target_s = (5, 0.02) if args.quick else (15, 0.05)
     batch_frames, batch_repeats = (10_000, 3) if args.quick else (100_000, 7)
@@ -348,6 +358,14 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(md)
     write_results("core", md, data)
+    if not args.no_sensors:
+        import bench_sensors  # bench/ is on sys.path when run as bench/run.py
+
+        print("bench: the sensor network (bench/bench_sensors.py) ...", flush=True)
+        sensors = bench_sensors.run(args.quick)
+        sensors_md = bench_sensors.markdown(sensors)
+        print(sensors_md)
+        write_results("sensors", sensors_md, sensors)
     return 0
 
 

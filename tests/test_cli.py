@@ -443,7 +443,7 @@ def test_example_motion_recovers_its_joint_angles(repo_root):
 
 
 def test_help_explains_units_and_points_to_the_docs(capsys):
-    for argv in ([], ["shape"], ["urdf"], ["demo"]):
+    for argv in ([], ["shape"], ["urdf"], ["demo"], ["record"], ["convert"], ["sensors"]):
         with pytest.raises(SystemExit) as info:
             main(argv + ["--help"])
         assert info.value.code == 0
