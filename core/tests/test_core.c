@@ -9,20 +9,17 @@
  */
 #include <float.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "snakesense/snakesense.h"
+#include "check.h"
 #include "vectors.h"
 
 #ifndef SS_USE_FLOAT
 #include "../src/ss_math.h" /* the private ss_atan2 and ss_sincos_deg (static inline) */
-#define BUILD_NAME "double"
-#else
-#define BUILD_NAME "float"
 #endif
 
 #ifndef SS_TESTDATA_DIR
@@ -34,25 +31,6 @@
 
 /* ------------------------------------------------------------------ bookkeeping */
 
-static int g_passed, g_failed;
-
-#if defined(__GNUC__)
-__attribute__((format(printf, 2, 3)))
-#endif
-static int check(int ok, const char *format, ...) {
-    if (ok) {
-        ++g_passed;
-    } else {
-        va_list args;
-        ++g_failed;
-        printf("FAIL [%s] ", BUILD_NAME);
-        va_start(args, format);
-        vprintf(format, args);
-        va_end(args);
-        printf("\n");
-    }
-    return ok;
-}
 
 /* Largest error seen and where. NaN counts as infinitely wrong. */
 typedef struct {
@@ -1480,6 +1458,5 @@ int main(void) {
     test_atan2();
     test_sincos();
 #endif
-    printf("%d passed, %d failed\n", g_passed, g_failed);
-    return g_failed == 0 ? 0 : 1;
+    return check_summary();
 }

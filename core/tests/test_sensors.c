@@ -9,7 +9,6 @@
  * testdata/wt901/ (written by testdata/wt901/generate.py, numpy only) is read at the end.
  */
 #include <math.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -18,11 +17,8 @@
 #include "snakesense/ss_can.h"
 #include "snakesense/ss_wt901.h"
 
-#ifdef SS_USE_FLOAT
-#define BUILD_NAME "float"
-#else
-#define BUILD_NAME "double"
-#endif
+#include "check.h"
+
 
 #ifndef SS_TESTDATA_DIR
 #error "SS_TESTDATA_DIR must name the testdata/ folder"
@@ -30,25 +26,6 @@
 
 /* ------------------------------------------------------------------ bookkeeping */
 
-static int g_passed, g_failed;
-
-#if defined(__GNUC__)
-__attribute__((format(printf, 2, 3)))
-#endif
-static int check(int ok, const char *format, ...) {
-    if (ok) {
-        ++g_passed;
-    } else {
-        va_list args;
-        ++g_failed;
-        printf("FAIL [%s] ", BUILD_NAME);
-        va_start(args, format);
-        vprintf(format, args);
-        va_end(args);
-        printf("\n");
-    }
-    return ok;
-}
 
 /* splitmix64: seeded and portable. */
 static uint64_t g_rng = 0x5e45e45e45ULL;
@@ -991,6 +968,5 @@ int main(void) {
     test_can_rejects();
     test_witmotion();
     test_testdata();
-    printf("%d passed, %d failed\n", g_passed, g_failed);
-    return g_failed == 0 ? 0 : 1;
+    return check_summary();
 }
