@@ -252,6 +252,13 @@ def _threads(text: str) -> int:
     return value
 
 
+def add_frame_arguments(p: argparse.ArgumentParser) -> None:
+    """--rate and --max-age-ms of every command that assembles frames from a source."""
+    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ", help="frame rate (default 100 Hz)")
+    p.add_argument("--max-age-ms", type=_positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
+                   help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
@@ -315,9 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "capture (.wt901, .bin)")
     p.add_argument("--robot", required=True, metavar="ROBOT.toml", help="robot description (docs/formats.md)")
     p.add_argument("-o", "--output", required=True, metavar="ANGLES.csv", help="output CSV (replaced atomically)")
-    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ", help="frame rate (default 100 Hz)")
-    p.add_argument("--max-age-ms", type=_positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
-                   help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+    add_frame_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
     p.set_defaults(func=_cmd_convert)
 
@@ -332,9 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:FILE (see above)")
     p.add_argument("--robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
     p.add_argument("--seconds", type=_positive, metavar="N", help="stop after N seconds")
-    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ", help="frame rate (default 100 Hz)")
-    p.add_argument("--max-age-ms", type=_positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
-                   help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+    add_frame_arguments(p)
     p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible")
     p.set_defaults(func=_cmd_sensors)
     wt901_tool.register(sub)
