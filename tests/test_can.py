@@ -238,7 +238,7 @@ def test_bad_can_uris_name_the_wrong_part(uri, message):
 
 
 @pytest.mark.parametrize("uri, message", [
-    ("sim", "not yet available"), ("", "non-empty"), ("tcp:1.2.3.4", "unknown source"),
+    ("sim:nosuch", "sim"), ("", "non-empty"), ("tcp:1.2.3.4", "unknown source"),
     ("replay:", "missing FILE"), ("serial:", "missing PORT"), ("/dev/ttyUSB0", "unknown source"),
 ])
 def test_bad_source_uris(uri, message):

@@ -308,11 +308,11 @@ def test_convert_names_a_sensor_never_heard_and_leaves_no_output(capture, tmp_pa
 @pytest.mark.parametrize("argv, message", [
     (["convert", "x.csv", "--robot", "R", "-o", "o.csv"], "convert takes a CAN log"),
     (["convert", "x.log", "--robot", "R", "-o", "o.csv", "--rate", "0"], "must be a positive number"),
-    (["record", "--source", "sim", "-o", "x.log"], "not yet available"),
+    (["record", "--source", "sim", "-o", "x.log"], "record takes a can:, serial: or replay: source"),
     (["record", "--source", "can:virtual:x", "-o", "x.txt"], "a CAN recording is a python-can log"),
     (["record", "--source", "serial:/dev/null", "-o", "x.log"], "name it *.wt901"),
     (["record", "--source", "replay:in.csv", "-o", "x.log"], "record takes a CAN log replay"),
-    (["sensors", "--source", "sim"], "not yet available"),
+    (["sensors", "--source", "sim"], "a simulated source needs a robot description"),
     (["sensors", "--source", "can:nosuch:0"], "unknown CAN interface"),
 ])
 def test_command_errors_exit_2(capture, tmp_path, monkeypatch, capsys, argv, message):

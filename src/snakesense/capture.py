@@ -358,6 +358,8 @@ def watch_sensors(source_uri: str, robot: Robot | None, out: TextIO, *, seconds:
     lines, followed by an empty line. Returns the last frame.
     """
     only_heard = robot is None
+    if robot is None and source_uri.split(":", 1)[0] == "sim":
+        raise ValueError("a simulated source needs a robot description (--robot ROBOT.toml)")
     robot = robot or any_robot()
     tty = out.isatty() if tty is None else tty
     start = time.monotonic()

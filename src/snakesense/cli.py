@@ -18,6 +18,7 @@ from .assembler import DEFAULT_MAX_AGE_MS
 from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_columns
 from .robot import Robot, RobotFileError
 from . import wt901_tool
+from .sim import cli_simulate
 
 CONVENTIONS = """\
 units and conventions:
@@ -341,6 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible")
     p.set_defaults(func=_cmd_sensors)
     wt901_tool.register(sub)
+    cli_simulate.register(sub)
     return parser
 
 

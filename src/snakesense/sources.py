@@ -9,6 +9,8 @@ Every source is chosen by a URI-like string, the ``--source`` of the command lin
     replay:FILE                       a recording: a python-can log (.log candump -L, .asc, .blf,
                                       .trc), a WT901 byte capture (.wt901) or an angles CSV (.csv),
                                       in real time, or as fast as possible with ``fast=True``
+    sim[:MOTION]                      the simulated WT901 network of the robot (snakesense.sim.source;
+                                      MOTION: random, sweep, arbitrary, still or csv:FILE)
 
 and gives ``Sample`` objects through one interface (``Source``): ``read(timeout_s)`` returns
 what arrived within ``timeout_s`` and never blocks longer; iterating yields samples until a
@@ -585,14 +587,16 @@ class ReplaySource(Source):
 def open_source(uri: str, robot: Robot, *, fast: bool = False, **opts: Any) -> Source:
     """Open a source by its URI (module docstring). Bad URIs raise SourceError (a ValueError).
 
-    fast: replays only, give the recording as fast as possible. opts: passed to the source
+    fast: replays and sim only, give the recording (or simulation) as fast as possible. opts: passed to the source
     (for can: to python-can's Bus, e.g. receive_own_messages=True).
     """
     if not isinstance(uri, str) or not uri:
         raise SourceError(f"source must be a non-empty string such as can:socketcan:can0, got {uri!r}")
     scheme, sep, rest = uri.partition(":")
-    if uri == "sim" or scheme == "sim":
-        raise SourceError(f"{uri!r}: the simulated source is not yet available")
+    if scheme == "sim":
+        from .sim.source import open_sim_source
+
+        return open_sim_source(uri, robot, fast=fast, **opts)
     if fast and scheme != "replay":
         raise SourceError(f"{uri!r}: fast applies to replay: sources only")
     if scheme == "can" and sep:
@@ -608,7 +612,7 @@ def open_source(uri: str, robot: Robot, *, fast: bool = False, **opts: Any) -> S
             raise SourceError(f"{uri!r}: missing FILE in replay:FILE")
         return ReplaySource(rest, robot, fast=fast, uri=uri, **opts)
     raise SourceError(f"{uri!r}: unknown source; expected can:INTERFACE:CHANNEL[@BITRATE], "
-                      f"serial:PORT[,PORT...] or replay:FILE")
+                      f"serial:PORT[,PORT...], replay:FILE or sim[:MOTION]")
 
 
 __all__ = ["CanDecoder", "CanSource", "KINDS", "ReplaySource", "dbc_file", "STATUS_CHECKSUM_ERRORS", "STATUS_RESYNC",

@@ -1,0 +1,385 @@
+"""``snakesense simulate ROBOT.toml``: the simulated sensor network to files or live.
+
+    snakesense simulate robot.toml --seconds 60 --motion arbitrary --seed 1 -o angles.csv --truth truth.csv
+    snakesense simulate robot.toml --seconds 30 --to can:udp_multicast:239.74.163.2
+    snakesense simulate robot.toml --seconds 30 --to serial
+
+The robot moves as ``--motion`` says (snakesense.sim.motion; ``--still S`` first holds the
+calibration pose for S seconds) and its n+1 WT901s are simulated with ``--profile`` (default:
+the WT901 datasheet profile, snakesense/data/wt901_profile.toml), all from ``--seed``. The
+motion is sampled at 1 kHz for the sensors (which interpolate it linearly), and the
+sensor network is simulated in stretches of a minute that continue one sample stream.
+
+Outputs (any combination; at least one):
+
+- ``-o angles.csv``: the ANGLES.csv of docs/formats.md, rows at ``--rate`` Hz as the frame
+  assembler builds them from the samples in arrival order (SimulatedRecording.to_angles_table:
+  ticks t0 + k / rate from the first arrival t0, each row holding every sensor's latest
+  sample arrived by then, from the first tick at which every sensor has been heard).
+- ``--truth truth.csv``: at the same t_s, the true joint angles and the poses of P1..Pn and G
+  in the SHAPE.csv format, from the virtual robot (Pinocchio, VirtualRobot.forward). A row's
+  angles are the latest samples, taken up to a sensor period plus the latency before its
+  t_s; the truth is the robot at t_s itself.
+- ``--to can:INTERFACE:CHANNEL[@BITRATE]`` / ``--to serial``: every sample in real time,
+  as snakesense CAN frames or as WT901 byte streams on pseudo-terminals (snakesense.sim.live),
+  until the motion ends or Ctrl-C / SIGTERM. Files are written first.
+
+Both files are written to temporary names and renamed when complete; on any error neither
+appears. Errors exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..robot import Robot, RobotFileError
+from .motion import MOTION_KINDS
+
+DEFAULT_SECONDS = 10.0
+MOTION_RATE_HZ = 1000.0   # the motion as the sensors see it: sampled here, interpolated linearly
+CHUNK_S = 60.0            # the network is simulated a stretch of this length at a time
+
+DESCRIPTION = """\
+Simulate a robot moving (--motion) and its WT901 sensors, one per platform P0..Pn (--profile),
+and write what they measured and the ground truth, or send the samples live in real time:
+
+  -o angles.csv      ANGLES.csv at --rate, rows as the frame assembler builds them (each row
+                     holds every sensor's latest sample; docs/formats.md)
+  --truth truth.csv  at the same t_s, the true joint angles and poses of P1..Pn and G in the
+                     SHAPE.csv format, from the virtual robot (Pinocchio)
+  --to DEST          every sample in real time on a CAN bus or on pseudo-terminals, until the
+                     motion ends or Ctrl-C (files are written first)
+
+The same --seed gives the same output, byte for byte. Errors exit with status 2 and write
+no file."""
+
+EPILOG = """\
+destinations (--to):
+  can:INTERFACE:CHANNEL[@BITRATE]  the snakesense CAN protocol (docs/can.md) on a python-can bus,
+                                   e.g. can:socketcan:can0, can:udp_multicast:239.74.163.2 (other
+                                   processes on this machine), can:virtual:NAME (this process only)
+  serial                           one pseudo-terminal per sensor with the WT901 byte stream; the
+                                   ports are printed, with the serial: source that reads them
+The sensor model and its profile keys: docs/simulation.md. File formats: docs/formats.md."""
+
+
+@dataclass
+class Simulation:
+    """A simulated run: the motion (true joint angles at any time: ``motion.joint_deg(t_s)``), the
+    sensor network and everything it produced (``recording``, one sample stream)."""
+
+    robot: Robot
+    profile: Any        # sim.sensors.SensorProfile
+    motion: Any         # sim.motion.Motion
+    network: Any        # sim.sensors.SensorNetwork
+    recording: Any      # sim.sensors.SimulatedRecording
+    seed: int
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.motion.duration_s)
+
+    def angles_table(self, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+        """(t_s (T,), euler_deg (T, n+1, 3)): the rows of ANGLES.csv at ``rate_hz``."""
+        return self.recording.to_angles_table(rate_hz)
+
+    def truth(self, t_s: np.ndarray) -> Any:
+        """A Shape of T frames: the true joint angles at ``t_s`` and the virtual robot's poses of
+        P1..Pn and G (twist 0)."""
+        joint_deg = self.motion.joint_deg(t_s)
+        shape = self.robot.empty_shape(len(t_s))
+        shape.joint_deg[...] = joint_deg
+        shape.twist_deg[...] = 0.0
+        if len(t_s):
+            fk = self.network.virtual.forward(joint_deg)
+            shape.xyz_mm[...] = fk["xyz_mm"]
+            shape.p0_from_body[...] = fk["p0_from_body"]
+            shape.rpy_deg[...] = fk["rpy_deg"]
+        return shape
+
+    def samples(self) -> Any:
+        """sources.Sample objects in arrival order (sim.sensors.SimulatedRecording.samples)."""
+        return self.recording.samples()
+
+
+_PER_SAMPLE = ("k", "sample_t_s", "arrival_t_s", "counter", "present", "euler_deg", "euler_raw", "quaternion",
+               "quaternion_raw", "true_world_from_sensor", "true_euler_deg", "disturbance_deg")
+
+
+def _concatenate(recordings: list[Any]) -> Any:
+    """One SimulatedRecording from consecutive ones of a network (their per-sample arrays joined)."""
+    if len(recordings) == 1:
+        return recordings[0]
+    joined = {}
+    for name in _PER_SAMPLE:
+        parts = [getattr(r, name) for r in recordings]
+        joined[name] = None if parts[0] is None else np.concatenate(parts)
+    return dataclasses.replace(recordings[0], **joined)
+
+
+def simulate(robot: Robot, *, motion: str = "random", seconds: float | None = DEFAULT_SECONDS, seed: int = 0,
+             profile: Any = None, still_s: float = 0.0, motion_csv: str | Path | None = None) -> Simulation:
+    """Simulate ``robot``'s sensors for still_s + seconds (None: a CSV motion's whole length).
+
+    profile: a SensorProfile, a TOML file or None (the WT901 defaults). The same arguments
+    give identical results. Raises MotionError / ProfileError (ValueErrors naming the file).
+    """
+    from .motion import motion_function
+    from .sensors import SensorNetwork
+
+    trajectory = motion_function(robot, motion, seed, seconds, still_s, None if motion != "csv" else motion_csv)
+    network = SensorNetwork(robot, profile, seed)
+    duration = float(trajectory.duration_s)
+    recordings = []
+    start = 0.0
+    while True:
+        end = min(duration, start + CHUNK_S)
+        count = max(2, int(math.ceil((end - start) * MOTION_RATE_HZ - 1e-9)) + 1)
+        t_s = np.linspace(start, end, count)
+        recordings.append(network.simulate(t_s, trajectory.joint_deg(t_s)))
+        if end >= duration:
+            break
+        start = end
+    return Simulation(robot, network.profile, trajectory, network, _concatenate(recordings), seed)
+
+
+# ---- writing ----
+
+def write_angles(path: str | Path, robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray, out: Any = None) -> None:
+    """ANGLES.csv (header ``angles_header``, 6 decimals) to an open binary file ``out`` or to ``path``
+    (atomically)."""
+    from ..csvio import angles_header, atomic_output, format_csv_rows
+
+    def write(f: Any) -> None:
+        f.write((",".join(angles_header(robot)) + "\n").encode())
+        if len(t_s):
+            rows = np.concatenate([np.asarray(t_s, dtype=float)[:, None], euler_deg.reshape(len(t_s), -1)], axis=1)
+            f.write(format_csv_rows(rows, trim_first_column=True))
+
+    if out is not None:
+        write(out)
+    else:
+        with atomic_output(path) as f:
+            write(f)
+
+
+def write_truth(path: str | Path, robot: Robot, t_s: np.ndarray, shape: Any, out: Any = None) -> None:
+    """The truth in the SHAPE.csv format (csvio.ShapeWriter) to ``out`` or to ``path`` (atomically)."""
+    from ..csvio import ShapeWriter, atomic_output
+
+    def write(f: Any) -> None:
+        writer = ShapeWriter(f, robot)
+        if len(t_s):
+            writer.write(np.asarray(t_s, dtype=float), shape)
+
+    if out is not None:
+        write(out)
+    else:
+        with atomic_output(path) as f:
+            write(f)
+
+
+# ---- the command ----
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``simulate`` subcommand to an argparse subparsers object; returns its parser."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = subparsers.add_parser(
+        "simulate", formatter_class=fmt, help="simulate the robot's WT901 network: angles CSV + truth, or live",
+        description=DESCRIPTION,
+        epilog=EPILOG)
+    p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("--seconds", type=_positive, metavar="S",
+                   help=f"length of the motion (default {DEFAULT_SECONDS:g}; --motion csv: the file's length)")
+    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ",
+                   help="rows per second of -o and --truth (default 100); the sensors' own rate is the "
+                        "profile's rate_hz")
+    p.add_argument("--motion", choices=MOTION_KINDS, metavar="KIND",
+                   help=f"{', '.join(MOTION_KINDS)} (default random; csv with --motion-csv)")
+    p.add_argument("--motion-csv", metavar="FILE", help="joint trajectory: t_s, j1_x_deg, j1_y_deg, ... "
+                   "(the joint columns of SHAPE.csv; a truth file plays back)")
+    p.add_argument("--profile", metavar="PROFILE.toml", help="sensor profile (default: the WT901 datasheet "
+                   "values; keys left out keep them)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--still", type=_non_negative, default=0.0, metavar="S",
+                   help="hold the calibration pose (all platforms parallel to P0) for S seconds first")
+    p.add_argument("-o", "--output", metavar="angles.csv", help="the sensors' angles (replaced atomically)")
+    p.add_argument("--truth", metavar="truth.csv", help="the true joint angles and poses (replaced atomically)")
+    p.add_argument("--to", metavar="DEST", help="send live in real time: can:INTERFACE:CHANNEL[@BITRATE] or "
+                   "serial (see below)")
+    p.add_argument("--quiet", action="store_true", help="no summary lines")
+    p.set_defaults(func=run)
+    return p
+
+
+class _Refused(ValueError):
+    """Bad arguments found before any work."""
+
+
+def _check_outputs(args: argparse.Namespace) -> list[Path]:
+    outputs = [Path(p) for p in (args.output, args.truth) if p]
+    inputs = [Path(p) for p in (args.robot, args.profile, args.motion_csv) if p]
+    resolved = [p.resolve() for p in outputs]
+    if len(resolved) == 2 and resolved[0] == resolved[1]:
+        raise _Refused(f"-o and --truth are the same file: {args.output}")
+    for path, full in zip(outputs, resolved):
+        if any(full == q.resolve() for q in inputs):
+            raise _Refused(f"{path}: the output would overwrite an input")
+        if path.is_dir():
+            raise _Refused(f"{path}: is a directory")
+        if not full.parent.is_dir():
+            raise _Refused(f"{path}: no such directory: {path.parent}")
+    return outputs
+
+
+def _destination(to: str | None) -> str | None:
+    if to is None or to == "serial":
+        return to
+    if to.startswith("can:"):
+        from ..sources import parse_can_uri
+
+        parse_can_uri(to)  # SourceError naming the wrong part
+        return to
+    raise _Refused(f"--to {to!r}: expected can:INTERFACE:CHANNEL[@BITRATE] (e.g. can:socketcan:can0, "
+                   f"can:udp_multicast:239.74.163.2) or serial")
+
+
+def _describe(e: BaseException) -> str:
+    if isinstance(e, OSError) and e.strerror:
+        return f"{e.filename}: {e.strerror}" if e.filename else e.strerror
+    return str(e)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``snakesense simulate``; 0 when done (or stopped by Ctrl-C while live), 2 on bad input."""
+    try:
+        return _run(args)
+    except (RobotFileError, ValueError, OSError, ImportError) as e:  # MotionError, ProfileError, SourceError
+        print(f"snakesense: error: {_describe(e)}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    motion = args.motion or ("csv" if args.motion_csv else "random")
+    if motion == "csv" and not args.motion_csv:
+        raise _Refused("--motion csv needs --motion-csv FILE (a joint trajectory CSV)")
+    if motion != "csv" and args.motion_csv:
+        raise _Refused(f"--motion-csv goes with --motion csv, not --motion {motion}")
+    if not (args.output or args.truth or args.to):
+        raise _Refused("nothing to do: give -o angles.csv, --truth truth.csv and/or --to DEST")
+    destination = _destination(args.to)
+    _check_outputs(args)
+    seconds = args.seconds if args.seconds is not None else (None if motion == "csv" else DEFAULT_SECONDS)
+
+    robot = Robot.from_toml(args.robot)
+    started = time.perf_counter()
+    sim = simulate(robot, motion=motion, seconds=seconds, seed=args.seed, profile=args.profile,
+                   still_s=args.still, motion_csv=args.motion_csv)
+    say = (lambda text: None) if args.quiet else (lambda text: print(f"snakesense: {text}", file=sys.stderr,
+                                                                       flush=True))
+    transmitter = None if destination is None else _open_destination(destination, robot)  # fails before any file
+    try:
+        if args.output or args.truth:
+            _write_files(sim, args, motion, time.perf_counter() - started, say)
+        if transmitter is not None:
+            _live(sim, transmitter, destination, say)
+    finally:
+        if transmitter is not None:
+            transmitter.close()
+    return 0
+
+
+def _write_files(sim: Simulation, args: argparse.Namespace, motion: str, seconds: float, say: Any) -> None:
+    from ..csvio import atomic_output
+
+    robot, rec = sim.robot, sim.recording
+    t_s, euler = sim.angles_table(args.rate)
+    shape = sim.truth(t_s) if args.truth else None
+    if args.output and args.truth:  # both renamed into place only when both are complete
+        with atomic_output(args.output) as fa, atomic_output(args.truth) as ft:
+            write_angles(args.output, robot, t_s, euler, out=fa)
+            write_truth(args.truth, robot, t_s, shape, out=ft)
+    elif args.output:
+        write_angles(args.output, robot, t_s, euler)
+    else:
+        write_truth(args.truth, robot, t_s, shape)
+    wrote = " and ".join(f"{what} to {path}" for what, path in (("angles", args.output), ("truth", args.truth))
+                         if path)
+    say(f"simulated {robot.sensor_count} sensors of '{robot.name}' ({sim.profile.name} profile, "
+        f"{sim.profile.rate_hz:g} Hz) over {sim.duration_s:g} s of {motion} motion, seed {args.seed}: "
+        f"{len(rec) * robot.sensor_count - rec.dropped} samples ({rec.dropped} dropped) in {seconds:.2f} s; "
+        f"wrote {len(t_s)} rows at {args.rate:g} Hz: {wrote}")
+
+
+def _open_destination(destination: str, robot: Robot) -> Any:
+    from .live import CanTransmitter, PtyTransmitter
+
+    return PtyTransmitter(robot) if destination == "serial" else CanTransmitter(destination, robot)
+
+
+def _live(sim: Simulation, transmitter: Any, destination: str, say: Any) -> None:
+    from ..capture import stop_on_signals
+    from .live import play
+
+    robot = sim.robot
+    if destination == "serial":
+        print(f"snakesense simulate: {robot.sensor_count} sensors on pseudo-terminals "
+              f"(WT901 at {sim.profile.rate_hz:g} Hz, 115200 baud):")
+        for i, (link, name) in enumerate(zip(transmitter.links, transmitter.slave_names)):
+            print(f"  P{i} {link} -> {name}")
+        print(f"  source: {transmitter.source_uri}", flush=True)
+        what = "WT901 byte streams on pseudo-terminals"
+    else:
+        what = f"snakesense CAN frames on {destination}"
+    with stop_on_signals() as stop:
+        say(f"sending {what} in real time for {sim.duration_s:g} s; Ctrl-C to stop")
+        stats = play(sim.samples(), transmitter, stop=stop, t_start_s=0.0)
+    sent = transmitter.stats
+    problems = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in (
+        ("send_errors", sent.send_errors), ("unsendable", sent.unsendable), ("bytes_dropped", sent.bytes_dropped))
+        if v)
+    say(f"{'stopped' if stats.stopped else 'done'}: sent {sent.samples} samples in {stats.seconds:.1f} s "
+        f"(at most {stats.max_late_s * 1000:.1f} ms late){f'; {problems}' if problems else ''}")
+
+
+__all__ = ["CHUNK_S", "DEFAULT_SECONDS", "MOTION_RATE_HZ", "Simulation", "register", "run", "simulate",
+           "write_angles", "write_truth"]
