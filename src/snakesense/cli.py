@@ -19,6 +19,7 @@ from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_colu
 from .robot import Robot, RobotFileError
 from . import wt901_tool
 from .sim import cli_simulate
+from . import validate
 
 CONVENTIONS = """\
 units and conventions:
@@ -343,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_sensors)
     wt901_tool.register(sub)
     cli_simulate.register(sub)
+    validate.register(sub)
     return parser
 
 
