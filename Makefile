@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 DEPS   := $(VENV)/.deps-installed
 JOBS   ?= 2
 
-.PHONY: demo test test-c test-fuzz test-py install bench clean
+.PHONY: demo test test-c test-fuzz test-web test-py web install bench clean
 
 # The virtual environment with the build tools and every runtime and test dependency.
 $(DEPS): pyproject.toml
@@ -15,8 +15,21 @@ $(DEPS): pyproject.toml
 	$(PY) -m pip install -q --no-build-isolation -e ".[test]"
 	touch $@
 
+# The browser viewer (web/, TypeScript + three.js) built by Vite into src/snakesense/static/ (git-ignored).
+WEB_STAMP   := web/node_modules/.package-lock.json
+WEB_BUNDLE  := src/snakesense/static/index.html
+WEB_SOURCES := $(wildcard web/src/*.ts web/src/*.css) web/index.html web/vite.config.ts web/tsconfig.json
+
+$(WEB_STAMP): web/package.json web/package-lock.json
+	cd web && npm ci --no-audit --no-fund
+
+$(WEB_BUNDLE): $(WEB_STAMP) $(WEB_SOURCES)
+	cd web && npm run build
+
+web: $(WEB_BUNDLE)
+
 # Build and install snakesense into .venv, editable: Python edits are live, C changes need `make install`.
-install: $(DEPS)
+install: $(DEPS) web
 	$(PY) -m pip install -q --no-build-isolation --no-deps -e .
 
 demo: install
@@ -32,13 +45,16 @@ test-c:
 test-fuzz:
 	FUZZ_SECONDS=$${FUZZ_SECONDS:-60} core/fuzz/run.sh
 
+test-web: $(WEB_STAMP)
+	cd web && npm test
+
 test-py: install
 	$(PY) -m pytest -q
 
-test: test-c test-fuzz test-py
+test: test-c test-fuzz test-web test-py
 
 bench: install
 	$(PY) bench/run.py
 
 clean:
-	rm -rf build $(VENV)
+	rm -rf build $(VENV) src/snakesense/static web/node_modules

@@ -413,19 +413,6 @@ def test_urdf_bad_robot_leaves_no_file(tmp_path, capsys):
     assert rc == 2 and "missing key 'd2_mm'" in stderr and not (tmp_path / "r.urdf").exists()
 
 
-def test_demo(tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
-    rc, stdout, stderr = run(["demo"], capsys)
-    assert rc == 0, stderr
-    out = tmp_path / "build" / "demo" / "shape.csv"
-    header, table = load_shape(out)
-    assert header == shape_columns(Robot(modules=4))
-    assert table.shape == (2000, 39)
-    for text in ("python-n4", "2000 frames", "19.99 s", "G ", "max |theta_x|", "max |twist|", "build/demo/shape.csv"):
-        assert text in stdout
-    assert "nan" not in stdout
-
-
 def test_example_motion_recovers_its_joint_angles(repo_root):
     """The example CSV, through the pipeline, gives back the generator's joint angles within the sensor noise."""
     spec = importlib.util.spec_from_file_location("make_motion", repo_root / "examples" / "make_motion.py")

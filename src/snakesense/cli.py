@@ -1,4 +1,4 @@
-"""The ``snakesense`` command line: shape, urdf, demo, record, convert and sensors."""
+"""The ``snakesense`` command line: shape, urdf, run, demo, record, convert, sensors, wt901, simulate, validate."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import snakesense
 from .assembler import DEFAULT_MAX_AGE_MS
 from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_columns
 from .robot import Robot, RobotFileError
-from . import wt901_tool
+from . import runcmd, wt901_tool
 from .sim import cli_simulate
 from . import validate
 
@@ -37,10 +37,6 @@ or si_qw, si_qx, si_qy, si_qz; any column order, other columns ignored) and writ
 SHAPE.csv: t_s, j1_x_deg, j1_y_deg, ..., then pj_x_mm, pj_y_mm, pj_z_mm, pj_roll_deg,
 pj_pitch_deg, pj_yaw_deg for j = 1..n and the same six for g_ (6 decimals).
 The output appears only when the whole input was read without error."""
-
-
-def _examples_dir() -> Path:
-    return Path(snakesense.__file__).resolve().parents[2] / "examples"
 
 
 @dataclass
@@ -144,36 +140,6 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
     else:
         with atomic_output(args.output, "w") as f:
             f.write(text)
-    return 0
-
-
-def _cmd_demo(args: argparse.Namespace) -> int:
-    examples = _examples_dir()
-    robot_path, angles_path = examples / "python-n4.toml", examples / "python-n4-motion.csv"
-    for p in (robot_path, angles_path):
-        if not p.is_file():
-            raise FileNotFoundError(2, "demo file not found (the demo runs from a source checkout: "
-                                       "pip install -e . in the repository)", str(p))
-    out_dir = Path("build") / "demo"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    output = out_dir / "shape.csv"
-    robot = Robot.from_toml(robot_path)
-    s = run_shape(robot, angles_path, output, progress=False)
-    lengths = sorted(set(robot.d1_mm + robot.d2_mm))
-    length_text = f"d1 = d2 = {lengths[0]:g} mm" if len(lengths) == 1 else \
-        f"d1 {', '.join(f'{v:g}' for v in robot.d1_mm)} mm, d2 {', '.join(f'{v:g}' for v in robot.d2_mm)} mm"
-    duration = s.t_last_s - s.t_first_s if s.rows else 0.0
-    rate = f", {(s.rows - 1) / duration:.0f} Hz" if s.rows > 1 and duration > 0 else ""
-    g_range = ", ".join(f"{axis} {lo:.1f} .. {hi:.1f}" for axis, lo, hi in zip("xyz", s.g_min_mm, s.g_max_mm))
-    print("snakesense demo: the shape pipeline on a recorded example (snakesense shape ...)")
-    print(f"  robot    {robot.name}: {robot.modules} modules, {length_text}, joint order {robot.joint_order}, "
-          f"tool at {tuple(float(v) for v in robot.tool.xyz_mm)} mm")
-    print(f"  input    {angles_path}")
-    print(f"           {s.rows} frames over {duration:.2f} s{rate}, {robot.sensor_count} sensors ({s.seconds * 1000:.0f} ms)")
-    print(f"  G        {g_range} mm (in the base frame P0)")
-    print(f"  joints   max |theta_x| {s.max_abs_joint_deg[0]:.1f} deg, max |theta_y| {s.max_abs_joint_deg[1]:.1f} deg")
-    print(f"  twist    max |twist| {abs(s.max_twist_deg):.2f} deg on joint {s.max_twist_joint} at t_s {s.max_twist_t_s:g}")
-    print(f"  output   {output.resolve()} ({s.rows} rows, {len(shape_columns(robot))} columns)")
     return 0
 
 
@@ -289,12 +255,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="robot.urdf", required=True, help="output file, - for stdout")
     p.set_defaults(func=_cmd_urdf)
 
-    p = sub.add_parser("demo", formatter_class=fmt, help="run the shape pipeline on the bundled example",
-                       description="Run `snakesense shape` on examples/python-n4.toml and "
-                                   "examples/python-n4-motion.csv, write build/demo/shape.csv under the "
-                                   "current directory and print a summary.",
-                       epilog=CONVENTIONS)
-    p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("record", formatter_class=fmt, help="record a CAN bus or serial sensors to a file",
                        description="Record the raw frames of a CAN source to a python-can log (the format "
@@ -342,6 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_frame_arguments(p)
     p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible")
     p.set_defaults(func=_cmd_sensors)
+    runcmd.register(sub)
     wt901_tool.register(sub)
     cli_simulate.register(sub)
     validate.register(sub)

@@ -1,0 +1,41 @@
+import { describe, expect, it } from "vitest";
+import { age, DASH, fixed, healthCounts, namesNotOk, replyText, sensorRowState } from "./format";
+import type { SensorHealth } from "./protocol";
+
+const sensor = (platform: number, status: SensorHealth["status"], twist_deg: number | null, age_ms: number | null = 3): SensorHealth => ({ platform, status, twist_deg, age_ms });
+
+describe("format", () => {
+  it("fixed: decimals, no negative zero, a dash for missing values", () => {
+    expect(fixed(12.345, 2)).toBe("12.35");
+    expect(fixed(-0.0004, 2)).toBe("0.00");
+    expect(fixed(-0.4, 0)).toBe("0");
+    expect(fixed(-0.006, 2)).toBe("-0.01");
+    expect(fixed(null, 1)).toBe(DASH);
+    expect(fixed(NaN, 1)).toBe(DASH);
+  });
+
+  it("age: ms below a second, then seconds and minutes", () => {
+    expect(age(12.4)).toBe("12");
+    expect(age(1234)).toBe("1.2 s");
+    expect(age(125_000)).toBe("2 min");
+    expect(age(null)).toBe(DASH);
+  });
+
+  it("sensor rows: missing and stale from the server first, then a large |twist|", () => {
+    expect(sensorRowState(sensor(1, "ok", 0.5), 5)).toBe("ok");
+    expect(sensorRowState(sensor(1, "ok", -7.5), 5)).toBe("twist");
+    expect(sensorRowState(sensor(1, "stale", 9), 5)).toBe("stale");
+    expect(sensorRowState(sensor(2, "missing", null, null), 5)).toBe("missing");
+    expect(sensorRowState(sensor(0, "ok", null), 5)).toBe("ok");
+    const sensors = [sensor(0, "ok", null), sensor(1, "ok", 6), sensor(2, "stale", 0), sensor(3, "missing", null, null), sensor(4, "ok", -1)];
+    expect(healthCounts(sensors, 5, { ok: 9, stale: 9, missing: 9, twist: 9 })).toEqual({ ok: 2, stale: 1, missing: 1, twist: 1 });
+    expect(namesNotOk(sensors)).toBe("P2, P3");
+  });
+
+  it("replies: the error when refused, the extra fields when done", () => {
+    expect(replyText("calibrate", { reply: "calibrate", ok: false, error: "calibration is not available yet" })).toBe("calibrate: calibration is not available yet");
+    expect(replyText("pause", { reply: "pause", ok: true, paused: true })).toBe("pause: ok (paused true)");
+    expect(replyText("record", { reply: "record", ok: true, dir: "/tmp/run1" })).toBe("record: ok (dir /tmp/run1)");
+    expect(replyText("resume", { reply: "resume", ok: true })).toBe("resume: ok");
+  });
+});

@@ -1,0 +1,60 @@
+// Text and highlighting of the panels: fixed decimals, the sensor health rows.
+
+import type { SensorHealth } from "./protocol";
+
+export const DASH = "\u2013"; // shown for a value that is not there
+
+/** x with `decimals` decimals; never "-0.00" (a tiny negative rounds to 0); DASH for null/NaN. */
+export function fixed(x: number | null | undefined, decimals: number): string {
+  if (x === null || x === undefined || !Number.isFinite(x)) return DASH;
+  const s = x.toFixed(decimals);
+  return /^-0\.?0*$/.test(s) ? s.slice(1) : s;
+}
+
+/** A sensor's age: "12", "1.2 s", "3 min"; DASH when never heard from. */
+export function age(ms: number | null): string {
+  if (ms === null || !Number.isFinite(ms)) return DASH;
+  if (ms < 1000) return Math.round(ms).toString();
+  if (ms < 60_000) return `${(ms / 1000).toFixed(1)} s`;
+  return `${Math.round(ms / 60_000)} min`;
+}
+
+export type RowState = "ok" | "stale" | "missing" | "twist";
+
+/**
+ * The highlight of a sensor row: missing and stale (from the server) first, then a twist
+ * residual beyond twistWarnDeg (the sign of magnetic disturbance or a loose sensor).
+ */
+export function sensorRowState(s: SensorHealth, twistWarnDeg: number): RowState {
+  if (s.status !== "ok") return s.status;
+  return s.twist_deg !== null && Math.abs(s.twist_deg) > twistWarnDeg ? "twist" : "ok";
+}
+
+export interface HealthCounts {
+  ok: number;
+  stale: number;
+  missing: number;
+  twist: number;
+}
+
+/** How many sensors are in each state (for the status line). Fills and returns `out`. */
+export function healthCounts(sensors: readonly SensorHealth[], twistWarnDeg: number, out: HealthCounts): HealthCounts {
+  out.ok = out.stale = out.missing = out.twist = 0;
+  for (const s of sensors) out[sensorRowState(s, twistWarnDeg)]++;
+  return out;
+}
+
+/** "P3, P7" of the sensors not ok, or "" when all are. */
+export function namesNotOk(sensors: readonly SensorHealth[]): string {
+  return sensors.filter((s) => s.status !== "ok").map((s) => `P${s.platform}`).join(", ");
+}
+
+/** The reply of a control command as one line for the message area. */
+export function replyText(cmd: string, reply: { ok: boolean; error?: unknown; [k: string]: unknown }): string {
+  if (!reply.ok) return `${cmd}: ${typeof reply.error === "string" ? reply.error : "refused"}`;
+  const extra = Object.entries(reply)
+    .filter(([k]) => k !== "reply" && k !== "ok")
+    .map(([k, v]) => `${k} ${typeof v === "string" ? v : JSON.stringify(v)}`)
+    .join(", ");
+  return extra ? `${cmd}: ok (${extra})` : `${cmd}: ok`;
+}

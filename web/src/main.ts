@@ -1,0 +1,152 @@
+// The viewer page: wires the connection, the 3D scene, the plot and the panels together.
+// Per animation frame: show the newest frame only (older ones that arrived in between only
+// feed G's trail and plot), render if anything changed; panels about 10 times a second.
+
+import "./style.css";
+import { Connection, browserDeps } from "./connection";
+import { replyText } from "./format";
+import { Panels } from "./panels";
+import { GPlot } from "./plot";
+import { sameGeometry, type Frame, type RobotInfo } from "./protocol";
+import { PointRing } from "./ring";
+import { probeRenderer, RobotScene } from "./scene";
+import { apiUrl, tokenFromSearch, wsUrl } from "./urls";
+
+const PANEL_INTERVAL_MS = 100;
+const PLOT_INTERVAL_MS = 50;
+const TRAIL_WINDOW_S = 5;
+const PLOT_WINDOW_S = 10;
+const PERF_SAMPLES = 600;
+
+const panels = new Panels();
+const canvas = document.getElementById("view") as HTMLCanvasElement;
+let scene: RobotScene | null = null;
+try {
+  const gpu = probeRenderer();
+  document.body.dataset.renderer = gpu.name;
+  scene = new RobotScene(canvas, !gpu.software);
+  document.body.dataset.webgl = "ok";
+} catch (e) {
+  document.body.dataset.webgl = "failed";
+  const note = document.getElementById("view-error")!;
+  note.textContent = `3D view unavailable (WebGL: ${(e as Error).message}); the numbers still update.`;
+  note.hidden = false;
+}
+const plot = new GPlot(document.getElementById("plot") as HTMLCanvasElement, PLOT_WINDOW_S);
+const trailRing = new PointRing(1024); // >= TRAIL_WINDOW_S at one point per 10 ms
+const plotRing = new PointRing(2048); // >= PLOT_WINDOW_S at one point per 5 ms
+
+let robot: RobotInfo | null = null;
+let latest: Frame | null = null; // newest frame received
+let shown: Frame | null = null; // frame in the 3D view
+let panelFrame: Frame | null = null; // frame in the panels
+let trailDirty = false; // new G points since the trail was drawn
+let plotDirty = false; // ... since the plot was drawn
+let paused = false;
+let recording = false;
+
+// Performance counters, read by e2e/viewer.e2e.mjs: rAF intervals and CPU time per shown frame.
+const perf = {
+  rafIntervalMs: new Float64Array(PERF_SAMPLES),
+  workMs: new Float64Array(PERF_SAMPLES), // scene update + trail + render, CPU side
+  rafCount: 0,
+  workCount: 0,
+  framesReceived: 0,
+  connects: 0, // times the link went live (a reconnect after a server restart adds one)
+};
+(window as unknown as { snakesenseViewer: unknown }).snakesenseViewer = { perf, stats: scene?.stats ?? null };
+
+const token = tokenFromSearch(location.search);
+const connection = new Connection({ robot: apiUrl(location, "robot", token), ws: wsUrl(location, token) }, browserDeps(), {
+  state: (state, detail) => {
+    if (state === "live") perf.connects++;
+    panels.setLink(state, detail);
+  },
+  robot: (r) => {
+    if (robot === null || !sameGeometry(robot, r)) scene?.setRobot(r);
+    robot = r;
+    panels.setRobot(r);
+    trailRing.clear();
+    plotRing.clear();
+    latest = shown = panelFrame = null;
+  },
+  frame: (f) => {
+    if (latest !== null && f.seq < latest.seq) {
+      trailRing.clear(); // a new run: the old path is not this one's
+      plotRing.clear();
+    }
+    latest = f;
+    perf.framesReceived++;
+    const p = f.g.xyz_mm;
+    if (Number.isFinite(p[0] + p[1] + p[2])) {
+      trailRing.push(f.t_s, p[0], p[1], p[2], 0.01);
+      plotRing.push(f.t_s, p[0], p[1], p[2], 0.005);
+      trailDirty = plotDirty = true;
+    }
+    paused = f.paused;
+    recording = f.recording;
+  },
+  badMessage: (e) => panels.badMessage(e),
+});
+
+async function send(cmd: { cmd: string; [k: string]: unknown }): Promise<void> {
+  try {
+    const reply = await connection.command(cmd);
+    panels.showMessage(replyText(cmd.cmd, reply), !reply.ok);
+    if (reply.ok && (cmd.cmd === "pause" || cmd.cmd === "resume")) paused = cmd.cmd === "pause";
+    if (reply.ok && cmd.cmd === "record") recording = cmd.on === true;
+    panels.setControls(paused, recording);
+  } catch (e) {
+    panels.showMessage(`${cmd.cmd}: ${(e as Error).message}`, true);
+  }
+}
+
+// an opened table is filled at once, not at the next new frame
+for (const details of document.querySelectorAll("details")) details.addEventListener("toggle", () => (panelFrame = null));
+panels.pauseButton.addEventListener("click", () => void send({ cmd: paused ? "resume" : "pause" }));
+panels.recordButton.addEventListener("click", () => void send({ cmd: "record", on: !recording }));
+document.getElementById("calibrate")!.addEventListener("click", () => void send({ cmd: "calibrate" }));
+document.getElementById("reset-view")!.addEventListener("click", () => scene?.resetView());
+
+let lastRaf = 0, lastPanels = 0, lastPlot = 0, lastRate = 0, receivedAtRate = 0, rafAtRate = 0;
+function tick(now: number): void {
+  requestAnimationFrame(tick);
+  if (lastRaf > 0) perf.rafIntervalMs[perf.rafCount++ % PERF_SAMPLES] = now - lastRaf;
+  lastRaf = now;
+  const t0 = performance.now();
+  let worked = false;
+  if (scene !== null && robot !== null) {
+    if (latest !== null && latest !== shown) {
+      scene.update(latest, robot.d1_mm);
+      shown = latest;
+      worked = true;
+    }
+    if (trailDirty) scene.updateTrail(trailRing, TRAIL_WINDOW_S);
+  }
+  trailDirty = false;
+  if (scene?.render()) worked = true;
+  if (worked && shown !== null) perf.workMs[perf.workCount++ % PERF_SAMPLES] = performance.now() - t0;
+  if (plotDirty && now - lastPlot >= PLOT_INTERVAL_MS) {
+    plot.draw(plotRing);
+    lastPlot = now;
+    plotDirty = false;
+  }
+  if (now - lastPanels >= PANEL_INTERVAL_MS) {
+    lastPanels = now;
+    if (latest !== null && latest !== panelFrame) {
+      panelFrame = latest;
+      scene?.setPlatformStates(panels.update(latest, paused));
+    }
+    panels.setControls(paused, recording);
+  }
+  if (now - lastRate >= 1000) {
+    const dt = (now - lastRate) / 1000;
+    if (lastRate > 0) panels.setRates((perf.framesReceived - receivedAtRate) / dt, (perf.rafCount - rafAtRate) / dt);
+    lastRate = now;
+    receivedAtRate = perf.framesReceived;
+    rafAtRate = perf.rafCount;
+  }
+}
+
+connection.start();
+requestAnimationFrame(tick);
