@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ import numpy as np
 
 import snakesense
 
+from .argtypes import positive as _positive
 from .assembler import DEFAULT_MAX_AGE_MS
 from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_columns
 from .robot import Robot, RobotFileError
@@ -151,16 +151,6 @@ sources (--source):
   serial:PORT[,PORT...]            one WT901 per serial port, e.g. serial:/dev/ttyUSB0,/dev/ttyUSB1
   replay:FILE                      a recording: .log .asc .blf .trc (python-can), .wt901, .csv
 The snakesense CAN protocol, WitMotion CAN sensors and bus load: docs/can.md."""
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
 
 
 def _cmd_record(args: argparse.Namespace) -> int:

@@ -14,6 +14,7 @@ import webbrowser
 from pathlib import Path
 from typing import Any, Callable, Sequence, TextIO
 
+from .argtypes import positive as _positive
 from .assembler import DEFAULT_MAX_AGE_MS
 from .pipeline import DEFAULT_RATE_HZ, Pipeline, PipelineStats, Result, load_calibration, make_estimator, ESTIMATORS
 from .robot import Robot, Tool
@@ -255,16 +256,6 @@ def _summary(out: TextIO, title: str, pipeline: Pipeline, recording: Any) -> Non
 
 
 # ---- the subcommands ----
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
 
 def _port(text: str) -> int:
     try:

@@ -34,6 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .argtypes import positive as _positive
 from . import reference
 from .csvio import CsvError, read_angles, shape_columns
 from .robot import Robot, RobotFileError
@@ -460,16 +461,6 @@ def summary_lines(result: dict) -> list[str]:
                      else f"; NOT within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg")
         lines.append(text)
     return lines
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
 
 
 def _threads(text: str) -> int:

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from ..argtypes import non_negative as _non_negative, positive as _positive
 from ..robot import Robot, RobotFileError
 from .motion import MOTION_KINDS
 
@@ -189,26 +190,6 @@ def write_truth(path: str | Path, robot: Robot, t_s: np.ndarray, shape: Any, out
 
 
 # ---- the command ----
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return value
-
 
 def _seed(text: str) -> int:
     try:
