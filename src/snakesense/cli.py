@@ -13,7 +13,7 @@ import numpy as np
 
 import snakesense
 
-from .argtypes import positive as _positive
+from .argtypes import non_negative_int as _threads, positive as _positive
 from .assembler import DEFAULT_MAX_AGE_MS
 from .csvio import CsvError, ShapeWriter, atomic_output, read_angles, shape_columns
 from .robot import Robot, RobotFileError
@@ -198,16 +198,6 @@ def _cmd_sensors(args: argparse.Namespace) -> int:
     watch_sensors(args.source, robot, sys.stdout, seconds=args.seconds, rate_hz=args.rate,
                   max_age_ms=args.max_age_ms, fast=args.fast)
     return 0
-
-
-def _threads(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
 
 
 def add_frame_arguments(p: argparse.ArgumentParser) -> None:

@@ -366,22 +366,10 @@ def register(subparsers: Any) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m snakesense.runcmd run|demo ...``: the two subcommands without the rest of the CLI."""
-    from .cli import _describe
+    """``python -m snakesense.runcmd run|demo ...``: the same as ``snakesense run|demo ...``."""
+    from .cli import main as cli_main
 
-    parser = argparse.ArgumentParser(prog="snakesense")
-    register(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, OSError) as e:  # RobotFileError, CsvError, SourceError are ValueErrors
-        if isinstance(e, BrokenPipeError):
-            return 1
-        print(f"snakesense: error: {_describe(e)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("snakesense: interrupted", file=sys.stderr)
-        return 130
+    return cli_main(argv)
 
 
 if __name__ == "__main__":

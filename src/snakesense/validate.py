@@ -34,7 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .argtypes import positive as _positive
+from .argtypes import non_negative_int as _threads, positive as _positive
 from . import reference
 from .csvio import CsvError, read_angles, shape_columns
 from .robot import Robot, RobotFileError
@@ -461,16 +461,6 @@ def summary_lines(result: dict) -> list[str]:
                      else f"; NOT within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg")
         lines.append(text)
     return lines
-
-
-def _threads(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
 
 
 HIL_HELP = """\

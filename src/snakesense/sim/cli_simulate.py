@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ..argtypes import non_negative as _non_negative, positive as _positive
+from ..argtypes import non_negative as _non_negative, non_negative_int as _seed, positive as _positive
 from ..robot import Robot, RobotFileError
 from .motion import MOTION_KINDS
 
@@ -190,16 +190,6 @@ def write_truth(path: str | Path, robot: Robot, t_s: np.ndarray, shape: Any, out
 
 
 # ---- the command ----
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
-
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``simulate`` subcommand to an argparse subparsers object; returns its parser."""
