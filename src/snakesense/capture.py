@@ -57,7 +57,9 @@ def stop_on_signals() -> Iterator[threading.Event]:
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
     def handler(signum: int, frame: Any) -> None:
-        stop.set()
+        # Not stop.set() here: the signal may interrupt the main thread inside stop.wait() while it
+        # holds the Event's lock, and set() would then deadlock on it. Another thread waits its turn.
+        threading.Thread(target=stop.set, name="snakesense-stop", daemon=True).start()
         for s, h in previous.items():
             signal.signal(s, h)
 

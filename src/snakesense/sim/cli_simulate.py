@@ -332,16 +332,18 @@ def _live(sim: Simulation, transmitter: Any, destination: str, say: Any) -> None
     from .live import play
 
     robot = sim.robot
-    if destination == "serial":
-        print(f"snakesense simulate: {robot.sensor_count} sensors on pseudo-terminals "
-              f"(WT901 at {sim.profile.rate_hz:g} Hz, 115200 baud):")
-        for i, (link, name) in enumerate(zip(transmitter.links, transmitter.slave_names)):
-            print(f"  P{i} {link} -> {name}")
-        print(f"  source: {transmitter.source_uri}", flush=True)
-        what = "WT901 byte streams on pseudo-terminals"
-    else:
-        what = f"snakesense CAN frames on {destination}"
+    # Catch Ctrl-C / SIGTERM before printing the ports: a caller that starts reading on the printed
+    # paths may stop us at once, and that must end the play cleanly, not interrupt it.
     with stop_on_signals() as stop:
+        if destination == "serial":
+            print(f"snakesense simulate: {robot.sensor_count} sensors on pseudo-terminals "
+                  f"(WT901 at {sim.profile.rate_hz:g} Hz, 115200 baud):")
+            for i, (link, name) in enumerate(zip(transmitter.links, transmitter.slave_names)):
+                print(f"  P{i} {link} -> {name}")
+            print(f"  source: {transmitter.source_uri}", flush=True)
+            what = "WT901 byte streams on pseudo-terminals"
+        else:
+            what = f"snakesense CAN frames on {destination}"
         say(f"sending {what} in real time for {sim.duration_s:g} s; Ctrl-C to stop")
         stats = play(sim.samples(), transmitter, stop=stop, t_start_s=0.0)
     sent = transmitter.stats
