@@ -28,18 +28,6 @@ d1_mm = 12.5
 """
 
 
-@pytest.fixture
-def robot_file(tmp_path):
-    path = tmp_path / "robot.toml"
-    path.write_text(ROBOT_TOML)
-    return path
-
-
-@pytest.fixture
-def robot(robot_file):
-    return Robot.from_toml(robot_file)
-
-
 def sensor_angles(modules, frames, seed=0):
     """t_s (T,) and WT901 Euler angles (T, n+1, 3) of a random pose sequence."""
     rng = np.random.default_rng(seed)

@@ -38,18 +38,6 @@ quantise = true
 IDEAL_PROFILE = QUIET_PROFILE.replace("quantise = true", "quantise = false")
 
 
-@pytest.fixture
-def robot_file(tmp_path):
-    path = tmp_path / "robot.toml"
-    path.write_text(ROBOT_TOML)
-    return path
-
-
-@pytest.fixture
-def robot(robot_file):
-    return Robot.from_toml(robot_file)
-
-
 def read_csv(path):
     """(header list, float table (rows, columns))."""
     with open(path) as f:

@@ -41,18 +41,6 @@ SECONDS, RATE_HZ = 4.0, 50.0
 BASE_RPY_DEG = (3.0, -2.0, 35.0)  # the base platform P0 in the world: tilted and yawed
 
 
-@pytest.fixture
-def robot_file(tmp_path):
-    path = tmp_path / "robot.toml"
-    path.write_text(ROBOT_TOML)
-    return path
-
-
-@pytest.fixture
-def robot(robot_file):
-    return Robot.from_toml(robot_file)
-
-
 def true_motion(robot, seed=3):
     """t_s (T,), true joint angles (T, n, 2) and world_from_Pi (T, n+1, 3, 3) of a simulated motion."""
     t_s, joint_deg = make_motion(robot, "random", SECONDS, RATE_HZ, seed)
