@@ -300,14 +300,9 @@ def convert_rate(seconds: float, repeats: int) -> dict:
 
 
 def machine() -> dict:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from run import cpu_model  # bench/run.py, beside this file
+
+    cpu = cpu_model()
     cc = os.environ.get("CC") or shutil.which("cc") or "cc"
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,

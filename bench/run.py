@@ -231,15 +231,19 @@ def cli_timing(rows: int, repeats: int, n: int = 20) -> dict:
 # ---------------------------------------------------------------- report
 
 
-def machine_info(c_cmd: list[str] | None) -> dict:
-    cpu = platform.processor()
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo, else platform.processor()."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+                return line.split(":", 1)[1].strip()
     except OSError:
         pass
+    return platform.processor()
+
+
+def machine_info(c_cmd: list[str] | None) -> dict:
+    cpu = cpu_model()
     info = {
         "cpu": cpu, "cores_logical": os.cpu_count(),
         "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
