@@ -41,8 +41,9 @@ REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
 BUILD = REPO / "build" / "bench"
 MODULES = (4, 10, 20, 50)
-# The package build's flags for the core (CMake Release + interprocedural optimisation, PIC).
-C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG", "-flto=auto", "-fno-fat-lto-objects", "-fPIC"]
+# The package build's flags for the core (CMake Release + interprocedural optimisation, PIC, and
+# core/CMakeLists.txt's -fno-math-errno, without which the pipeline's loops do not vectorise).
+C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG", "-flto=auto", "-fno-fat-lto-objects", "-fPIC", "-fno-math-errno"]
 
 
 def bench_robot(n: int) -> Robot:

@@ -4,6 +4,7 @@ set(SS_CORE_SOURCES
     src/ss_rotation.c
     src/ss_joint.c
     src/ss_shape.c
+    src/ss_pipeline.c
     src/ss_wt901.c
     src/ss_can.c)
 
@@ -14,6 +15,9 @@ function(ss_add_core target)
                                              POSITION_INDEPENDENT_CODE ON)
   if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+    # sqrt without errno (the core never reads errno): the pipeline's loops vectorise only so
+    # (core/src/ss_pipeline.h). Results are unchanged; other compilers get scalar loops.
+    target_compile_options(${target} PRIVATE -fno-math-errno)
   endif()
   find_library(SS_LIBM m)
   if(SS_LIBM)
@@ -29,29 +33,35 @@ option(SS_SANITIZE "Build the C tests with AddressSanitizer and UndefinedBehavio
 
 if(SS_BUILD_TESTS)
   enable_testing()
+  # The pipeline's variants differ only once vectorised: its test also runs against a core built
+  # with optimisation whatever the build type (ctest: pipeline_optimised).
+  ss_add_core(snakesense_core_optimised)
+  target_compile_options(snakesense_core_optimised PRIVATE -O3)
+  set_target_properties(snakesense_core_optimised PROPERTIES INTERPROCEDURAL_OPTIMIZATION OFF)
   if(SS_SANITIZE)
-    foreach(lib snakesense_core snakesense_core_float)
+    foreach(lib snakesense_core snakesense_core_float snakesense_core_optimised)
       target_compile_options(${lib} PUBLIC -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
       target_link_options(${lib} PUBLIC -fsanitize=address,undefined)
     endforeach()
   endif()
-  foreach(variant core core_float)
-    add_executable(test_${variant} tests/test_core.c tests/vectors.c tests/check.c)
-    target_link_libraries(test_${variant} PRIVATE snakesense_${variant})
-    set_target_properties(test_${variant} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
-    target_compile_definitions(test_${variant} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
-    add_test(NAME ${variant} COMMAND test_${variant})
-  endforeach()
-  # WT901 and CAN codecs (tests/test_sensors.c), both precisions: ctest names sensors, sensors_float.
-  foreach(variant core core_float)
-    string(REPLACE "core" "sensors" name ${variant})
-    add_executable(test_${name} tests/test_sensors.c tests/check.c)
-    target_link_libraries(test_${name} PRIVATE snakesense_${variant})
+  # ss_add_test(NAME CORE_LIBRARY SOURCES...): one C test program, registered with ctest as NAME.
+  function(ss_add_test name lib)
+    add_executable(test_${name} ${ARGN} tests/check.c)
+    target_link_libraries(test_${name} PRIVATE ${lib})
     set_target_properties(test_${name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
     if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
       target_compile_options(test_${name} PRIVATE -Wall -Wextra -Wpedantic -Wshadow)
     endif()
     target_compile_definitions(test_${name} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
     add_test(NAME ${name} COMMAND test_${name})
+  endfunction()
+  # Both precisions of each: ctest names core, core_float, pipeline, pipeline_float, sensors, sensors_float.
+  foreach(precision "" _float)
+    ss_add_test(core${precision} snakesense_core${precision} tests/test_core.c tests/vectors.c tests/buffers.c)
+    # The block pipeline against the per-step functions, and its variants against each other.
+    ss_add_test(pipeline${precision} snakesense_core${precision} tests/test_pipeline.c tests/buffers.c)
+    # WT901 and CAN codecs.
+    ss_add_test(sensors${precision} snakesense_core${precision} tests/test_sensors.c)
   endforeach()
+  ss_add_test(pipeline_optimised snakesense_core_optimised tests/test_pipeline.c tests/buffers.c)
 endif()

@@ -2,16 +2,20 @@
 #ifndef SS_MATH_H
 #define SS_MATH_H
 
+#include <float.h>
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 #include "snakesense/ss_types.h"
 
 #ifdef SS_USE_FLOAT
 #define SS_SIN sinf
 #define SS_COS cosf
-#define SS_ATAN2 atan2f
+#define SS_ATAN2 ss_atan2f
 #define SS_SQRT sqrtf
 #define SS_FABS fabsf
+#define SS_COPYSIGN copysignf
 #define SS_C(x) x##f
 #else
 #define SS_SIN sin
@@ -19,6 +23,7 @@
 #define SS_ATAN2 ss_atan2
 #define SS_SQRT sqrt
 #define SS_FABS fabs
+#define SS_COPYSIGN copysign
 #define SS_C(x) x
 #endif
 
@@ -30,42 +35,64 @@
 
 #ifndef SS_USE_FLOAT
 /*
- * atan2 for the per-frame path. The pipeline calls atan2 about 6 times per module per
- * frame and glibc's correctly-rounded atan2 was 40% of its instructions. This follows
- * Cephes' atan (S. L. Moshier): reduce to t in [0, tan(pi/8)], then
- * atan(t) = t + t z P(z)/Q(z), z = t^2, a (4,5) rational approximation with peak
- * relative error 1.8e-16. Tested against libm in core/tests (max error < 1e-15 rad).
+ * atan2 for the per-frame path. The pipeline calls atan2 6 times per module per frame and
+ * glibc's correctly-rounded atan2 was 40% of its instructions. The reduction follows Cephes'
+ * atan (S. L. Moshier): |y|, |x| to t = min/max in [0, 1], then t > tan(pi/8) to
+ * (t - 1) / (t + 1), i.e. t in [0, tan(pi/8)]. There atan(t) = t + t z P(z), z = t^2, with
+ * P the degree-9 minimax polynomial of core/tools/remez_atan.py: relative error 3.5e-17 in
+ * exact arithmetic (a third of an ulp), so the total is the evaluation's rounding. Unlike
+ * Cephes' rational P/Q it needs no second division (the slowest vector instruction here).
+ * Tested against libm in core/tests (max error < 1e-15 rad).
  */
-static const double ATAN_P[5] = {-8.750608600031904122785e-1, -1.615753718733365076637e1,
-                                 -7.500855792314704667340e1, -1.228866684490136173410e2,
-                                 -6.485021904942025371773e1};
-static const double ATAN_Q[5] = {2.485846490142306297962e1, 1.650270098316988542046e2,
-                                 4.328810604912902668951e2, 4.853903996359136964868e2,
-                                 1.945506571482613964425e2};
+/* atan(t) = t + t z P(z), P = sum ATAN_C[i] z^i, degree 9: relative error 3.52e-17 */
+static const double ATAN_C[10] = {-0.3333333333333015,   0.19999999999088958,  -0.14285714195261642,
+                                  0.11111106653604415,   -0.09090782412911357, 0.0769006830702361,
+                                  -0.0664112124590038,   0.0569253925233442,   -0.04359095922016927,
+                                  0.02125985147308456};
 #define SS_PI 3.14159265358979323846
 #define SS_PI_2 1.57079632679489661923
 #define SS_PI_4 0.78539816339744830962
 #define SS_TAN_PI_8 0.41421356237309504880
 #define SS_PI_2_LO 6.123233995736765886130e-17 /* pi/2 - SS_PI_2 */
 
-static inline double ss_atan2(double y, double x) {
-    /* Selects rather than branches where the compiler can: on random input, mispredicted
-     * branches cost a third of a frame (measured; smooth sensor data predicts well). */
+/* The kernel for finite (y, x) with max(|x|, |y|) > 0, branch-free so that loops over arrays
+ * of arguments vectorise (core/src/ss_pipeline_impl.h); ss_atan2 adds the special cases. */
+static inline double ss_atan2_kernel(double y, double x) {
+    /* Selects rather than branches: on random input, mispredicted branches cost a third of a
+     * frame (measured; smooth sensor data predicts well). Each select picks a value, never an
+     * expression (x - 0 and 0 - (-x) are x exactly), so that a compiler that may not evaluate
+     * floating-point operations speculatively (-ftrapping-math) still turns them into blends. */
     const double ax = fabs(x), ay = fabs(y);
-    const int swap = ay > ax;
+    const int swap = ay > ax, negative = x < 0.0;
     const double mn = swap ? ax : ay, mx = swap ? ay : ax; /* atan(mn / mx) in [0, pi/4] */
     const int reduce = mn > SS_TAN_PI_8 * mx;              /* atan(u) = pi/4 + atan((u - 1) / (u + 1)) */
-    const double t = (reduce ? mn - mx : mn) / (reduce ? mn + mx : mx);
+    const double t = (mn - (reduce ? mx : 0.0)) / ((reduce ? mn : 0.0) + mx);
     const double z = t * t;
     double r;
-    /* Zeros, infinities and NaN: rare, leave them to libm. */
-    if (!(mx > 0.0) || !SS_FINITE(mx)) return atan2(y, x);
-    r = z * ((((ATAN_P[0] * z + ATAN_P[1]) * z + ATAN_P[2]) * z + ATAN_P[3]) * z + ATAN_P[4]) /
-        (((((z + ATAN_Q[0]) * z + ATAN_Q[1]) * z + ATAN_Q[2]) * z + ATAN_Q[3]) * z + ATAN_Q[4]);
+    { /* P(z) by Estrin's scheme: a third of Horner's dependency chain, for the vector loops */
+        const double z2 = z * z, z4 = z2 * z2;
+        const double p01 = ATAN_C[0] + ATAN_C[1] * z, p23 = ATAN_C[2] + ATAN_C[3] * z;
+        const double p45 = ATAN_C[4] + ATAN_C[5] * z, p67 = ATAN_C[6] + ATAN_C[7] * z;
+        const double p89 = ATAN_C[8] + ATAN_C[9] * z;
+        const double p03 = p01 + p23 * z2, p47 = p45 + p67 * z2;
+        r = z * (p03 + (p47 + p89 * z4) * z4);
+    }
     r = (reduce ? SS_PI_4 : 0.0) + (t * r + t + (reduce ? 0.5 * SS_PI_2_LO : 0.0));
-    r = swap ? (SS_PI_2 - r) + SS_PI_2_LO : r;
-    r = x < 0.0 ? (SS_PI - r) + 2.0 * SS_PI_2_LO : r;
+    r = ((swap ? SS_PI_2 : 0.0) - (swap ? r : -r)) + (swap ? SS_PI_2_LO : 0.0);              /* pi/2 - r */
+    r = ((negative ? SS_PI : 0.0) - (negative ? r : -r)) + (negative ? 2.0 * SS_PI_2_LO : 0.0); /* pi - r */
     return copysign(r, y);
+}
+
+/* 1 where ss_atan2_kernel does not apply: both arguments zero, or one infinite or NaN. */
+static inline int ss_atan2_special(double y, double x) {
+    const double sum = fabs(x) + fabs(y); /* 0 for two zeros, NaN or inf for NaN or inf (or huge: libm then) */
+    return !(sum > 0.0) | !(sum <= DBL_MAX);
+}
+
+static inline double ss_atan2(double y, double x) {
+    /* Zeros, infinities and NaN: rare, leave them to libm. */
+    if (ss_atan2_special(y, x)) return atan2(y, x);
+    return ss_atan2_kernel(y, x);
 }
 
 /*
@@ -81,31 +108,59 @@ static const double COS_C[6] = {-1.13585365213876817300e-11, 2.08757008419747316
                                 -2.75573141792967388112e-7,  2.48015872888517045348e-5,
                                 -1.38888888888730564116e-3,  4.16666666666665929218e-2};
 
+/* The kernel for |deg| < 1e9 (larger angles give garbage, never undefined behaviour), branch-free
+ * so that loops vectorise; ss_sincos_deg adds the rest. */
+static inline void ss_sincos_deg_kernel(double deg, double *s, double *c) {
+    /* k = the nearest quadrant, by the 1.5 * 2^52 trick: the sum's last mantissa bits hold k in
+     * two's complement (k mod 4 included), and no conversion to an integer type is needed. */
+    const double shifted = deg * (1.0 / 90.0) + 0x1.8p52;
+    const double k = shifted - 0x1.8p52;
+    const double r = deg - 90.0 * k; /* exact, |r| <= 45 (+ rounding) */
+    const double x = r * SS_RAD_FROM_DEG, z = x * x;
+    /* Cephes' polynomials, by Estrin's scheme (see ss_atan2_kernel) */
+    const double z2 = z * z, z4 = z2 * z2;
+    const double sp = (SIN_C[5] + SIN_C[4] * z) + (SIN_C[3] + SIN_C[2] * z) * z2 + (SIN_C[1] + SIN_C[0] * z) * z4;
+    const double cp = (COS_C[5] + COS_C[4] * z) + (COS_C[3] + COS_C[2] * z) * z2 + (COS_C[1] + COS_C[0] * z) * z4;
+    const double sr = x + x * z * sp;
+    const double cr = 1.0 - 0.5 * z + z2 * cp;
+    uint64_t q;
+    memcpy(&q, &shifted, sizeof q);
+    { /* quadrant k mod 4; selects of values (see ss_atan2_kernel) */
+        const int odd = (int)(q & 1u), flip_s = (int)(q & 2u), flip_c = (int)((q + 1u) & 2u);
+        const double vs = odd ? cr : sr, vc = odd ? sr : cr;
+        *s = flip_s ? -vs : vs;
+        *c = flip_c ? -vc : vc;
+    }
+}
+
+/* 1 where ss_sincos_deg_kernel does not apply: huge, infinite or NaN. */
+static inline int ss_sincos_deg_special(double deg) { return !(fabs(deg) < 1e9); }
+
 static inline void ss_sincos_deg(double deg, double *s, double *c) {
-    double r, x, z, sr, cr;
-    long k;
-    if (!(fabs(deg) < 1e9)) { /* huge, infinite or NaN: leave it to libm */
+    if (ss_sincos_deg_special(deg)) { /* leave it to libm */
         *s = sin(deg * SS_RAD_FROM_DEG);
         *c = cos(deg * SS_RAD_FROM_DEG);
         return;
     }
-    k = (long)(deg * (1.0 / 90.0) + copysign(0.5, deg)); /* nearest quadrant */
-    r = deg - 90.0 * (double)k;                                /* exact, |r| <= 45 (+ rounding) */
-    x = r * SS_RAD_FROM_DEG;
-    z = x * x;
-    sr = x + x * z * (((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z + SIN_C[5]);
-    cr = 1.0 - 0.5 * z +
-         z * z * (((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z + COS_C[5]);
-    { /* quadrant k mod 4 (also for negative k, two's complement) */
-        const int odd = (int)(k & 1);
-        const double sign_s = 1.0 - (double)(k & 2), sign_c = 1.0 - (double)((k + 1) & 2);
-        *s = sign_s * (odd ? cr : sr);
-        *c = sign_c * (odd ? sr : cr);
-    }
+    ss_sincos_deg_kernel(deg, s, c);
 }
 #define SS_SINCOS_DEG ss_sincos_deg
+#define SS_SINCOS_DEG_KERNEL ss_sincos_deg_kernel
+#define SS_SINCOS_DEG_SPECIAL ss_sincos_deg_special
+#define SS_ATAN2_KERNEL ss_atan2_kernel
+#define SS_ATAN2_SPECIAL ss_atan2_special
 #else
-#define SS_SINCOS_DEG(d, s, c) (*(s) = sinf((d) * SS_RAD_FROM_DEG), *(c) = cosf((d) * SS_RAD_FROM_DEG))
+/* Float (microcontroller) build: libm throughout; no special cases to patch up afterwards. */
+static inline void ss_sincos_deg(float deg, float *s, float *c) {
+    *s = sinf(deg * SS_RAD_FROM_DEG);
+    *c = cosf(deg * SS_RAD_FROM_DEG);
+}
+static inline float ss_atan2f(float y, float x) { return atan2f(y, x); } /* a function to point at */
+#define SS_SINCOS_DEG ss_sincos_deg
+#define SS_SINCOS_DEG_KERNEL ss_sincos_deg
+#define SS_SINCOS_DEG_SPECIAL(d) 0
+#define SS_ATAN2_KERNEL ss_atan2f
+#define SS_ATAN2_SPECIAL(y, x) 0
 #endif
 
 #endif /* SS_MATH_H */

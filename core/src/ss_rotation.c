@@ -1,21 +1,10 @@
 #include "snakesense/ss_rotation.h"
 
+#include "ss_items.h"
 #include "ss_math.h"
 
 void ss_matrix_from_euler_deg(const ss_real rpy_deg[3], ss_real m[9]) {
-    ss_real ca, sa, cb, sb, cg, sg;
-    SS_SINCOS_DEG(rpy_deg[0], &sa, &ca);
-    SS_SINCOS_DEG(rpy_deg[1], &sb, &cb);
-    SS_SINCOS_DEG(rpy_deg[2], &sg, &cg);
-    m[0] = cg * cb;
-    m[1] = cg * sb * sa - sg * ca;
-    m[2] = cg * sb * ca + sg * sa;
-    m[3] = sg * cb;
-    m[4] = sg * sb * sa + cg * ca;
-    m[5] = sg * sb * ca - cg * sa;
-    m[6] = -sb;
-    m[7] = cb * sa;
-    m[8] = cb * ca;
+    (void)item_matrix_from_euler(rpy_deg, m, 1, SS_SINCOS_DEG);
 }
 
 ss_status ss_matrix_from_quaternion(const ss_real q[4], ss_real m[9]) {
@@ -27,39 +16,12 @@ ss_status ss_matrix_from_quaternion(const ss_real q[4], ss_real m[9]) {
         const ss_real hi = SS_C(1.0) + (ss_real)SS_QUATERNION_NORM_TOLERANCE;
         if (n2 < lo * lo || n2 > hi * hi) return SS_ERROR_NOT_UNIT;
     }
-    {
-        const ss_real s = SS_C(2.0) / n2; /* normalises: 2/|q|^2 */
-        const ss_real xx = x * x * s, yy = y * y * s, zz = z * z * s;
-        const ss_real xy = x * y * s, xz = x * z * s, yz = y * z * s;
-        const ss_real wx = w * x * s, wy = w * y * s, wz = w * z * s;
-        m[0] = SS_C(1.0) - (yy + zz);
-        m[1] = xy - wz;
-        m[2] = xz + wy;
-        m[3] = xy + wz;
-        m[4] = SS_C(1.0) - (xx + zz);
-        m[5] = yz - wx;
-        m[6] = xz - wy;
-        m[7] = yz + wx;
-        m[8] = SS_C(1.0) - (xx + yy);
-    }
+    item_matrix_from_quaternion(q, m, 1);
     return SS_OK;
 }
 
 void ss_euler_deg_from_matrix(const ss_real m[9], ss_real rpy_deg[3]) {
-    const ss_real cos_pitch = SS_SQRT(m[0] * m[0] + m[3] * m[3]);
-    const ss_real pitch = SS_ATAN2(-m[6], cos_pitch);
-    if (cos_pitch > SS_GIMBAL_EPSILON) {
-        rpy_deg[0] = SS_ATAN2(m[7], m[8]) * SS_DEG_FROM_RAD;
-        rpy_deg[2] = SS_ATAN2(m[3], m[0]) * SS_DEG_FROM_RAD;
-    } else {
-        /* Gimbal lock: roll and yaw turn about the same axis; put it all in yaw. */
-        rpy_deg[0] = SS_C(0.0);
-        rpy_deg[2] = SS_ATAN2(-m[1], m[4]) * SS_DEG_FROM_RAD;
-    }
-    rpy_deg[1] = pitch * SS_DEG_FROM_RAD;
-    /* atan2(-0, x < 0) is -180; the documented range is (-180, 180]. */
-    if (rpy_deg[0] <= SS_C(-180.0)) rpy_deg[0] += SS_C(360.0);
-    if (rpy_deg[2] <= SS_C(-180.0)) rpy_deg[2] += SS_C(360.0);
+    (void)item_euler(m[0], m[1], m[3], m[4], m[6], m[7], m[8], rpy_deg, SS_ATAN2);
 }
 
 void ss_quaternion_from_matrix(const ss_real m[9], ss_real q[4]) {
@@ -113,14 +75,7 @@ void ss_matrix_relative(const ss_real a[9], const ss_real b[9], ss_real c[9]) {
     }
 }
 
-void ss_matrix_multiply(const ss_real a[9], const ss_real b[9], ss_real c[9]) {
-    int i, j;
-    for (i = 0; i < 3; ++i) {
-        for (j = 0; j < 3; ++j) {
-            c[3 * i + j] = a[3 * i] * b[j] + a[3 * i + 1] * b[3 + j] + a[3 * i + 2] * b[6 + j];
-        }
-    }
-}
+void ss_matrix_multiply(const ss_real a[9], const ss_real b[9], ss_real c[9]) { item_multiply(a, b, c); }
 
 void ss_matrix_multiply_transposed(const ss_real a[9], const ss_real b[9], ss_real c[9]) {
     int i, j;

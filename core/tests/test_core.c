@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "snakesense/snakesense.h"
+#include "buffers.h"
 #include "check.h"
 #include "vectors.h"
 
@@ -130,27 +131,6 @@ static void to_d(const ss_real *in, double *out, int count) {
 static void to_real(const double *in, ss_real *out, int count) {
     int k;
     for (k = 0; k < count; ++k) out[k] = (ss_real)in[k];
-}
-
-/* splitmix64: a seeded, portable generator for the randomised checks. */
-static uint64_t g_rng = 0x5eed5eed5eedULL;
-
-static uint64_t next_u64(void) {
-    uint64_t z = (g_rng += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-static double uniform(double lo, double hi) { return lo + (hi - lo) * ((double)(next_u64() >> 11) * 0x1.0p-53); }
-
-static void *xmalloc(size_t bytes) {
-    void *p = malloc(bytes ? bytes : 1);
-    if (p == NULL) {
-        fprintf(stderr, "out of memory\n");
-        exit(2);
-    }
-    return p;
 }
 
 /* ------------------------------------------------------------------ tolerances */
@@ -450,56 +430,6 @@ done:
     if (has_quat) vec_csv_free(&quat);
     if (!ok) case_free(c);
     return ok ? 0 : -1;
-}
-
-/* Output buffers for T frames, filled with NaN before each run so that anything left unwritten fails. */
-typedef struct {
-    int n, frames;
-    ss_real *joint, *twist, *xyz, *matrix, *rpy;
-} outputs;
-
-static void outputs_alloc(outputs *o, int n, int frames) {
-    const size_t t = (size_t)frames, b = (size_t)n + 1;
-    o->n = n;
-    o->frames = frames;
-    o->joint = (ss_real *)xmalloc(sizeof(ss_real) * t * (size_t)n * 2);
-    o->twist = (ss_real *)xmalloc(sizeof(ss_real) * t * (size_t)n);
-    o->xyz = (ss_real *)xmalloc(sizeof(ss_real) * t * b * 3);
-    o->matrix = (ss_real *)xmalloc(sizeof(ss_real) * t * b * 9);
-    o->rpy = (ss_real *)xmalloc(sizeof(ss_real) * t * b * 3);
-}
-
-static void fill_nan(ss_real *p, size_t count) {
-    size_t k;
-    for (k = 0; k < count; ++k) p[k] = (ss_real)NAN;
-}
-
-static void outputs_clear(outputs *o) {
-    const size_t t = (size_t)o->frames, n = (size_t)o->n, b = n + 1;
-    fill_nan(o->joint, t * n * 2);
-    fill_nan(o->twist, t * n);
-    fill_nan(o->xyz, t * b * 3);
-    fill_nan(o->matrix, t * b * 9);
-    fill_nan(o->rpy, t * b * 3);
-}
-
-static void outputs_free(outputs *o) {
-    free(o->joint);
-    free(o->twist);
-    free(o->xyz);
-    free(o->matrix);
-    free(o->rpy);
-}
-
-static ss_shape shape_at(const outputs *o, int frame) {
-    const size_t f = (size_t)frame, n = (size_t)o->n, b = n + 1;
-    ss_shape s;
-    s.joint_deg = o->joint + f * n * 2;
-    s.twist_deg = o->twist + f * n;
-    s.xyz_mm = o->xyz + f * b * 3;
-    s.matrix = o->matrix + f * b * 9;
-    s.rpy_deg = o->rpy + f * b * 3;
-    return s;
 }
 
 /*

@@ -108,6 +108,8 @@ ss_status ss_shape_from_matrix(const ss_robot *robot, const ss_real *world_from_
 /**
  * Batch versions over `frames` frames laid out one after the other
  * (euler_deg [frames][n+1][3], wxyz [frames][n+1][4], joint_deg [frames][n][2]).
+ * A batch is faster per frame than a loop of single frames: the sensors of consecutive
+ * frames share the vectorised loops (core/src/ss_pipeline.h).
  * They stop at the first frame that fails; *failed_frame (if not NULL) receives its index,
  * or `frames` when all succeed. Earlier frames are complete.
  */
@@ -117,6 +119,9 @@ ss_status ss_shape_from_quaternion_batch(const ss_robot *robot, size_t frames, c
                                          const ss_shape *out, size_t *failed_frame);
 ss_status ss_forward_batch(const ss_robot *robot, size_t frames, const ss_real *joint_deg, const ss_shape *out,
                            size_t *failed_frame);
+/** As ss_shape_from_euler_batch with rotation matrices world_from_sensor [frames][n+1][9]. */
+ss_status ss_shape_from_matrix_batch(const ss_robot *robot, size_t frames, const ss_real *world_from_sensor,
+                                     const ss_shape *out, size_t *failed_frame);
 
 #ifdef __cplusplus
 }
