@@ -24,9 +24,37 @@ extern "C" {
 
 namespace nb = nanobind;
 
-using InArray = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-
 namespace {
+
+// The input of every call: a C-contiguous float64 array, taken through the buffer protocol.
+// nb::ndarray imports numpy arrays through DLPack, a capsule per call, which was a third of a
+// 20-module frame from Python (measured with perf); a buffer view costs a fraction of that.
+// Anything else raises TypeError, and snakesense.Robot converts it with numpy and calls again.
+class InArray {
+  public:
+    explicit InArray(nb::handle obj) {
+        if (PyObject_GetBuffer(obj.ptr(), &view_, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+            PyErr_Clear();
+            throw nb::type_error("expected a C-contiguous float64 array");
+        }
+        const char *f = view_.format ? view_.format : "B";
+        if (*f == '@' || *f == '=' || *f == '<') ++f;  // native / little-endian (x86, Arm)
+        if (view_.itemsize != 8 || f[0] != 'd' || f[1] != '\0') {
+            PyBuffer_Release(&view_);
+            throw nb::type_error("expected a C-contiguous float64 array");
+        }
+    }
+    ~InArray() { PyBuffer_Release(&view_); }
+    InArray(const InArray &) = delete;
+    InArray &operator=(const InArray &) = delete;
+    size_t ndim() const { return (size_t)view_.ndim; }
+    size_t shape(size_t k) const { return (size_t)view_.shape[k]; }
+    size_t size() const { return (size_t)view_.len / sizeof(double); }
+    const double *data() const { return static_cast<const double *>(view_.buf); }
+
+  private:
+    Py_buffer view_{};
+};
 
 enum class Input { euler, quaternion, matrix, joints };
 
@@ -179,13 +207,7 @@ struct Kinematics {
             case Input::euler: st = ss_shape_from_euler_batch(&robot, count, src, &s, failed); break;
             case Input::quaternion: st = ss_shape_from_quaternion_batch(&robot, count, src, &s, failed); break;
             case Input::joints: st = ss_forward_batch(&robot, count, src, &s, failed); break;
-            case Input::matrix:
-                for (size_t f = 0; f < count && st == SS_OK; ++f) {
-                    st = ss_shape_from_matrix(&robot, src + f * in_step, &s);
-                    if (st != SS_OK) *failed = f;
-                    s.joint_deg += 2 * n; s.twist_deg += n; s.xyz_mm += 3 * b; s.matrix += 9 * b; s.rpy_deg += 3 * b;
-                }
-                break;
+            case Input::matrix: st = ss_shape_from_matrix_batch(&robot, count, src, &s, failed); break;
             }
             *failed += first;
             return st;
@@ -284,13 +306,13 @@ NB_MODULE(_core, m) {
                                             ss_status_string(st)).c_str());
              },
              nb::arg("platform"), nb::arg("rpy_deg"))
-        .def("shape_euler", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::euler, in, out, threads); },
+        .def("shape_euler", [](const Kinematics &k, nb::handle in, ShapeBuffer &out, int threads) { k.run(Input::euler, InArray(in), out, threads); },
              nb::arg("euler_deg"), nb::arg("out"), nb::arg("threads") = 1)
-        .def("shape_quaternion", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::quaternion, in, out, threads); },
+        .def("shape_quaternion", [](const Kinematics &k, nb::handle in, ShapeBuffer &out, int threads) { k.run(Input::quaternion, InArray(in), out, threads); },
              nb::arg("wxyz"), nb::arg("out"), nb::arg("threads") = 1)
-        .def("shape_matrix", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::matrix, in, out, threads); },
+        .def("shape_matrix", [](const Kinematics &k, nb::handle in, ShapeBuffer &out, int threads) { k.run(Input::matrix, InArray(in), out, threads); },
              nb::arg("world_from_platform"), nb::arg("out"), nb::arg("threads") = 1)
-        .def("forward", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::joints, in, out, threads); },
+        .def("forward", [](const Kinematics &k, nb::handle in, ShapeBuffer &out, int threads) { k.run(Input::joints, InArray(in), out, threads); },
              nb::arg("joint_deg"), nb::arg("out"), nb::arg("threads") = 1);
 
     m.def("format_rows", &format_rows, nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"));

@@ -46,6 +46,9 @@ class Sensor:
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+_VIEWS = ("buffer", "joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg")  # Shape's numpy views
+
+
 class Shape:
     """Results of the pipeline for one frame or T frames, as numpy views of one buffer.
 
@@ -62,22 +65,30 @@ class Shape:
     __slots__ = ("_storage", "buffer", "frames", "modules", "joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg")
 
     def __init__(self, modules: int, frames: int | None = None):
-        n, b = modules, modules + 1
         t = 1 if frames is None else int(frames)
         if t < 0:
             raise ValueError(f"frames must be >= 0, got {frames}")
-        lead = () if frames is None else (t,)
-        self.modules = n
+        self.modules = modules
         self.frames = frames
-        self._storage = _core.ShapeBuffer(n, -1 if frames is None else t)
+        self._storage = _core.ShapeBuffer(modules, -1 if frames is None else t)
+
+    def __getattr__(self, name: str) -> Any:
+        # Only reached for an unset slot: the numpy views are made on first use, all at once,
+        # and are plain attributes from then on. Making them costs more than a whole 20-module
+        # frame in C, so robot.shape(e) and empty_shape() leave it to the first reader.
+        if name not in _VIEWS:
+            raise AttributeError(f"'Shape' object has no attribute '{name}'")
+        n, b = self.modules, self.modules + 1
+        t = 1 if self.frames is None else self.frames
+        lead = () if self.frames is None else (t,)
         self.buffer = self._storage.array
         sizes = [2 * n, n, 3 * b, 9 * b, 3 * b]
         shapes = [(n, 2), (n,), (b, 3), (b, 3, 3), (b, 3)]
-        views, start = [], 0
-        for size, shape in zip(sizes, shapes):
-            views.append(self.buffer[start : start + t * size].reshape(lead + shape))
+        start = 0
+        for key, size, shape in zip(_VIEWS[1:], sizes, shapes):
+            setattr(self, key, self.buffer[start : start + t * size].reshape(lead + shape))
             start += t * size
-        self.joint_deg, self.twist_deg, self.xyz_mm, self.p0_from_body, self.rpy_deg = views
+        return object.__getattribute__(self, name)
 
     # Convenience views of platforms P1..Pn and of G.
     @property
@@ -218,6 +229,13 @@ class Robot:
                 return out
             except (TypeError, AttributeError):
                 pass  # not a float64 array or not a Shape: convert or explain below
+        elif type(euler_deg) is np.ndarray and euler_deg.ndim == 2:  # one frame, allocating: as directly
+            out = Shape(self.modules)
+            try:
+                self._kin.shape_euler(euler_deg, out._storage, threads)
+                return out
+            except TypeError:
+                out = None  # not float64 or not contiguous: convert below
         return self._run(self._kin.shape_euler, euler_deg, 2, out, threads)
 
     def shape_from_quaternion(self, wxyz: Any, out: Shape | None = None, threads: int = 0) -> Shape:
