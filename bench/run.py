@@ -4,14 +4,18 @@
     .venv/bin/python bench/run.py --quick    # fewer repeats, smaller batches and recording
     .venv/bin/python bench/run.py --cli      # only the CLI timing
     .venv/bin/python bench/run.py --no-sensors  # skip the sensor network (bench/bench_sensors.py)
+    .venv/bin/python bench/run.py --baseline REF  # "before" = the core and package at REF (default main)
 
-For each n: per-frame latency of robot.shape(e, out=out) from Python, of the C core
-(bench/bench_core.c, built here with the package's flags), of Pinocchio's
-forwardKinematics + updateFramePlacements on the exported URDF, and batch throughput
-(module-frames per second) of robot.shape(E) with 1 and all threads and of the numpy
-peer snakesense.reference.shape_from_euler. Ours and the peers alternate repeat by
-repeat so that drift hits all of them; the headline is the best repeat, the median
-follows in parentheses. Results: bench/results/core.md and core.json (git-ignored).
+For each n: per-frame latency of robot.shape(e, out=out) and of the allocating robot.shape(e)
+from Python, of the C core (bench/bench_core.c, built here with the package's flags), of
+Pinocchio's forwardKinematics + updateFramePlacements on the exported URDF, and batch
+throughput (module-frames per second) of robot.shape(E) with 1 and all threads and of the
+numpy peer snakesense.reference.shape_from_euler. "Before" is the same measured on a build
+of the baseline commit (C: bench_core.c against its core; Python: its package, built once
+into build/bench/baseline-SHA/), "after" on this tree, in the same run. Each build runs in
+its own timing worker (bench/bench_worker.py); all of them and the peers alternate repeat
+by repeat so that drift hits all alike; the headline is the best repeat, the median follows
+in parentheses. Results: bench/results/core.md and core.json (git-ignored).
 """
 
 from __future__ import annotations
@@ -81,16 +85,84 @@ def stats(values: list[float]) -> dict:
 # ---------------------------------------------------------------- the C core
 
 
-def build_c() -> tuple[Path, list[str]]:
+def c_compiler() -> str:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     if cc is None:
         sys.exit("bench: no C compiler (cc) found")
-    BUILD.mkdir(parents=True, exist_ok=True)
-    exe = BUILD / "bench_core"
-    sources = [str(REPO / "bench" / "bench_core.c")] + sorted(str(p) for p in (REPO / "core" / "src").glob("*.c"))
-    cmd = [cc, *C_FLAGS, "-I", str(REPO / "core" / "include"), *sources, "-lm", "-o", str(exe)]
+    return cc
+
+
+def build_c(core: Path = REPO / "core", exe: Path = BUILD / "bench_core") -> tuple[Path, list[str]]:
+    """bench_core.c against the core at `core` (this tree's, or a baseline's), with C_FLAGS."""
+    exe.parent.mkdir(parents=True, exist_ok=True)
+    sources = [str(REPO / "bench" / "bench_core.c")] + sorted(str(p) for p in (core / "src").glob("*.c"))
+    cmd = [c_compiler(), *C_FLAGS, "-I", str(core / "include"), *sources, "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True)
     return exe, cmd
+
+
+# ---------------------------------------------------------------- the baseline ("before")
+
+
+def git(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", "-C", str(REPO), *args], check=True, capture_output=True, **kw)
+
+
+def build_baseline(ref: str) -> dict:
+    """The core and the package at `ref`, built once into build/bench/baseline-SHA/ (reused after):
+    bench_core against its core, and its package installed as snakesense_base (a name of its own,
+    so that this tree's editable install cannot shadow it) for bench_worker.py."""
+    try:
+        sha = git("rev-parse", "--verify", f"{ref}^{{commit}}", text=True).stdout.strip()
+    except (subprocess.CalledProcessError, FileNotFoundError) as e:
+        sys.exit(f"bench: --baseline {ref}: not a commit here ({e})")
+    root = BUILD / f"baseline-{sha[:12]}"
+    src, site = root / "src", root / "site"
+    if not (src / "core").is_dir():
+        src.mkdir(parents=True, exist_ok=True)
+        tar = git("archive", "--format=tar", sha).stdout
+        subprocess.run(["tar", "-x", "-C", str(src)], input=tar, check=True)
+    exe, _ = build_c(src / "core", root / "bench_core")
+    if not (site / "snakesense_base").is_dir():
+        print(f"bench: building the baseline package at {ref} ({sha[:12]}) into {site.relative_to(REPO)} ...",
+              flush=True)
+        staging = root / "site-staging"
+        shutil.rmtree(staging, ignore_errors=True)
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                        "--target", str(staging), str(src)], check=True)
+        site.mkdir(parents=True, exist_ok=True)
+        (staging / "snakesense").rename(site / "snakesense_base")
+        shutil.rmtree(staging, ignore_errors=True)
+    return {"ref": ref, "sha": sha, "c_exe": exe, "site": site}
+
+
+class Worker:
+    """One build of the package in its own interpreter (bench/bench_worker.py), asked over pipes."""
+
+    def __init__(self, package: str, path: Path | None = None):
+        cmd = [sys.executable, str(REPO / "bench" / "bench_worker.py"), package] + ([str(path)] if path else [])
+        self.name = package
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+    def ask(self, **msg) -> dict:
+        self.proc.stdin.write(json.dumps(msg) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            sys.exit(f"bench: the {self.name} worker died (exit {self.proc.wait()}) on {msg}")
+        reply = json.loads(line)
+        if "error" in reply:
+            sys.exit(f"bench: the {self.name} worker: {reply['error']}")
+        return reply
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.ask_quit()
+
+    def ask_quit(self) -> None:
+        self.proc.stdin.write(json.dumps({"cmd": "quit"}) + "\n")
+        self.proc.stdin.flush()
+        self.proc.wait(timeout=30)
 
 
 def run_c(exe: Path, n: int, iterations: int) -> tuple[float, np.ndarray]:
@@ -109,7 +181,8 @@ def calibrated_timer(stmt: str, env: dict, target_s: float) -> tuple[timeit.Time
     return timer, max(1, int(number * target_s / elapsed))
 
 
-def per_frame(n: int, exe: Path, repeats: int, target_s: float) -> dict:
+def per_frame(n: int, exes: dict[str, Path], workers: dict[str, Worker], repeats: int, target_s: float) -> dict:
+    """exes and workers: "after" (this tree) and, if there is a baseline, "before"."""
     robot = bench_robot(n)
     e = bench_frame(n)
     out = robot.empty_shape()
@@ -127,56 +200,83 @@ def per_frame(n: int, exe: Path, repeats: int, target_s: float) -> dict:
     if not np.allclose(g_pin, out.g_xyz_mm, rtol=0, atol=1e-9):
         sys.exit(f"bench: n={n}: Pinocchio's G {g_pin} differs from ours {out.g_xyz_mm}")
 
-    ours, ours_n = calibrated_timer("shape(e, out=out)", {"shape": robot.shape, "e": e, "out": out}, target_s)
     peer, peer_n = calibrated_timer("fk(model, data, q); ufp(model, data)",
                                     {"fk": pin.forwardKinematics, "ufp": pin.updateFramePlacements,
                                      "model": model, "data": data, "q": q}, target_s)
-    c_iterations = max(1000, int(target_s * 1e9 / max(run_c(exe, n, 10000)[0], 1.0)))
-    py_us, pin_us, c_us = [], [], []
-    for _ in range(repeats):  # interleaved: ours, Pinocchio, C, ours, ...
-        py_us.append(ours.timeit(ours_n) / ours_n * 1e6)
-        pin_us.append(peer.timeit(peer_n) / peer_n * 1e6)
-        ns, g_c = run_c(exe, n, c_iterations)
-        c_us.append(ns / 1000.0)
-    if not np.allclose(g_c, out.g_xyz_mm, rtol=0, atol=1e-9):
-        sys.exit(f"bench: n={n}: the C benchmark's G {g_c} differs from Python's {out.g_xyz_mm}")
-    return {"python_us": stats(py_us), "c_us": stats(c_us), "pinocchio_us": stats(pin_us),
-            "calls_per_repeat": {"python": ours_n, "c": c_iterations, "pinocchio": peer_n},
-            "pinocchio_nq": model.nq, "pinocchio_frames": len(model.frames)}
+    calls = {(build, alloc): w.ask(cmd="calibrate", n=n, alloc=alloc, target_s=target_s)["calls"]
+             for build, w in workers.items() for alloc in (False, True)}
+    c_iterations = {build: max(1000, int(target_s * 1e9 / max(run_c(exe, n, 10000)[0], 1.0)))
+                    for build, exe in exes.items()}
+    times: dict[str, list[float]] = {"pinocchio_us": []}
+    g: dict[str, np.ndarray] = {}
+    for _ in range(repeats):  # interleaved: each build's Python calls, Pinocchio, each build's C, ...
+        for build, w in workers.items():
+            for alloc in (False, True):
+                k = calls[(build, alloc)]
+                reply = w.ask(cmd="frame", n=n, alloc=alloc, calls=k)
+                times.setdefault(f"python{'_alloc' if alloc else ''}_{build}_us", []).append(reply["seconds"] / k * 1e6)
+                g[f"python_{build}"] = np.array(reply["g_xyz_mm"])
+        times["pinocchio_us"].append(peer.timeit(peer_n) / peer_n * 1e6)
+        for build, exe in exes.items():
+            ns, g[f"c_{build}"] = run_c(exe, n, c_iterations[build])
+            times.setdefault(f"c_{build}_us", []).append(ns / 1000.0)
+    for key, value in g.items():  # every build, C and Python, computes the same G
+        if not np.allclose(value, out.g_xyz_mm, rtol=0, atol=1e-9):
+            sys.exit(f"bench: n={n}: {key}'s G {value} differs from this process's {out.g_xyz_mm}")
+    result = {key: stats(v) for key, v in times.items()}
+    result.update({"calls_per_repeat": {"pinocchio": peer_n, **{f"python_{b}{'_alloc' if a else ''}": c
+                                                                for (b, a), c in calls.items()},
+                                        **{f"c_{b}": c for b, c in c_iterations.items()}},
+                   "pinocchio_nq": model.nq, "pinocchio_frames": len(model.frames)})
+    return result
 
 
 # ---------------------------------------------------------------- batch throughput
 
 
-def batch(n: int, frames: int, repeats: int) -> dict:
+def batch(n: int, frames: int, repeats: int, workers: dict[str, Worker], tmp: Path) -> dict:
     robot = bench_robot(n)
     euler = recording(n, frames, seed=n)
-    out = robot.empty_shape(frames)
+    path = tmp / f"euler-n{n}.npy"
+    np.save(path, euler)
     geometry = (robot.d1_mm, robot.d2_mm, robot.joint_order, robot.tool.xyz_mm, robot.tool.rpy_deg)
-    # Same data, same answers (checked once, outside the timing).
-    robot.shape(euler, out=out, threads=0)
+    # Same data, same answers (checked once, outside the timing): numpy and every build to 1e-9;
+    # and how far this tree's results are from the baseline's, field by field.
     peer_result = ref.shape_from_euler(euler, *geometry)
-    for key in ("joint_deg", "xyz_mm"):
-        err = np.max(np.abs(peer_result[key] - getattr(out, key)))
-        if err > 1e-9:
-            sys.exit(f"bench: n={n}: numpy and ours differ in {key} by {err}")
+    results = {}
+    for build, w in workers.items():
+        w.ask(cmd="save", n=n, path=str(path), to=str(tmp / f"{build}.npz"))
+        results[build] = np.load(tmp / f"{build}.npz")
+        for key in ("joint_deg", "xyz_mm"):
+            err = np.max(np.abs(peer_result[key] - results[build][key]))
+            if err > 1e-9:
+                sys.exit(f"bench: n={n}: numpy and ours ({build}) differ in {key} by {err}")
     del peer_result
-    runs = {
-        "ours_1_thread": lambda: robot.shape(euler, out=out, threads=1),
-        "ours_all_threads": lambda: robot.shape(euler, out=out, threads=0),
-        "numpy": lambda: ref.shape_from_euler(euler, *geometry),
-    }
+    difference = {}
+    if "before" in results:
+        for key in ("joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg"):
+            d = np.abs(results["after"][key] - results["before"][key])
+            if key == "rpy_deg":
+                d = np.minimum(d, np.abs(d - 360.0))  # roll or yaw at +-180
+            difference[key] = float(np.max(d))
+    runs = {f"ours_{build}_{label}": (lambda w=w, t=threads: w.ask(cmd="batch", n=n, path=str(path), threads=t)["seconds"])
+            for build, w in workers.items() for label, threads in (("1_thread", 1), ("all_threads", 0))}
+
+    def numpy_run() -> float:
+        start = time.perf_counter()
+        ref.shape_from_euler(euler, *geometry)
+        return time.perf_counter() - start
+
+    runs["numpy"] = numpy_run  # the builds' outputs are paged in already ("save")
     seconds: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(repeats):  # interleaved
         for name, run in runs.items():
-            start = time.perf_counter()
-            run()
-            seconds[name].append(time.perf_counter() - start)
+            seconds[name].append(run())
     result = {}
     for name, s in seconds.items():
         result[name] = {"seconds": stats(s), "module_frames_per_s": frames * n / min(s),
                         "module_frames_per_s_median": frames * n / statistics.median(s)}
-    return result
+    return {"throughput": result, "max_abs_difference_after_vs_before": difference}
 
 
 # ---------------------------------------------------------------- the CLI
@@ -243,10 +343,24 @@ def cpu_model() -> str:
     return platform.processor()
 
 
+def cpu_flags(wanted: tuple[str, ...] = ("sse2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512vl",
+                                          "avx512bw")) -> list[str]:
+    """Which of the SIMD extensions the core's variants care about this CPU reports."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                have = set(line.split(":", 1)[1].split())
+                return [f for f in wanted if f in have]
+    except OSError:
+        pass
+    return []
+
+
 def machine_info(c_cmd: list[str] | None) -> dict:
     cpu = cpu_model()
     info = {
-        "cpu": cpu, "cores_logical": os.cpu_count(),
+        "cpu": cpu, "cpu_simd_flags": cpu_flags(), "core_simd_variant": getattr(snakesense._core, "SIMD", None),
+        "cores_logical": os.cpu_count(),
         "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         "machine": platform.machine(), "system": platform.platform(), "python": platform.python_version(),
         "numpy": np.__version__, "pinocchio": pin.__version__, "snakesense": snakesense.__version__,
@@ -264,33 +378,86 @@ def cell(best: float, median: float, digits: int = 2) -> str:
     return f"{best:.{digits}f} ({median:.{digits}f})"
 
 
-def table(rows: list[dict], threads_all: int) -> str:
-    lines = [
-        "| n | ours Python µs | ours C µs | Pinocchio µs | ours/Pinocchio (time) | batch ours 1 thread "
-        f"| batch ours {threads_all} threads | numpy batch | ours/numpy 1 thread | ours/numpy {threads_all} threads |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
+def stat_cell(d: dict, key: str, digits: int = 2) -> str:
+    return cell(d[key]["min"], d[key]["median"], digits) if key in d else "–"
+
+
+def ratio(d: dict, num: str, den: str, digits: int = 2, suffix: str = "") -> str:
+    return f"{d[num]['min'] / d[den]['min']:.{digits}f}{suffix}" if num in d and den in d else "–"
+
+
+def frame_table(rows: list[dict]) -> str:
+    lines = ["| n | Python µs before | Python µs after | after/Pinocchio | alloc µs before | alloc µs after "
+             "| alloc after/Pinocchio | Pinocchio µs | C µs before | C µs after | C before/after |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        f, b = r["per_frame"], r["batch"]
-        mfs = {k: (v["module_frames_per_s"] / 1e6, v["module_frames_per_s_median"] / 1e6) for k, v in b.items()}
+        f = r["per_frame"]
         lines.append(
-            f"| {r['n']} | {cell(f['python_us']['min'], f['python_us']['median'])} "
-            f"| {cell(f['c_us']['min'], f['c_us']['median'], 3)} "
-            f"| {cell(f['pinocchio_us']['min'], f['pinocchio_us']['median'])} "
-            f"| {r['ratio_ours_over_pinocchio']:.2f} "
-            f"| {cell(*mfs['ours_1_thread'])} | {cell(*mfs['ours_all_threads'])} | {cell(*mfs['numpy'], 3)} "
-            f"| {r['speedup_vs_numpy_1_thread']:.1f}x | {r['speedup_vs_numpy_all_threads']:.1f}x |")
+            f"| {r['n']} | {stat_cell(f, 'python_before_us')} | {stat_cell(f, 'python_after_us')} "
+            f"| {ratio(f, 'python_after_us', 'pinocchio_us')} | {stat_cell(f, 'python_alloc_before_us')} "
+            f"| {stat_cell(f, 'python_alloc_after_us')} | {ratio(f, 'python_alloc_after_us', 'pinocchio_us')} "
+            f"| {stat_cell(f, 'pinocchio_us')} | {stat_cell(f, 'c_before_us', 3)} | {stat_cell(f, 'c_after_us', 3)} "
+            f"| {ratio(f, 'c_before_us', 'c_after_us', 2, 'x')} |")
     return "\n".join(lines)
 
 
-def legend(batch_frames: int, threads_all: int, repeats: int, batch_repeats: int) -> str:
-    return (f"Per frame: best of {repeats} interleaved repeats (median in parentheses), microseconds per call; "
-            "ours = robot.shape(e, out=out) (sensor Euler angles -> joint angles and all poses), "
-            "C = ss_shape_from_euler (bench/bench_core.c), Pinocchio = forwardKinematics + "
-            "updateFramePlacements (joint angles -> poses). ours/Pinocchio = Python time ratio, target <= 1.0 "
-            f"at n = 20. Batch: T = {batch_frames} frames, best of {batch_repeats} interleaved repeats (median), "
+def batch_table(rows: list[dict], threads_all: int) -> str:
+    lines = [f"| n | before 1 thread | after 1 thread | before {threads_all} threads | after {threads_all} threads "
+             f"| numpy | after/numpy 1 thread | after/numpy {threads_all} threads | before/numpy 1 thread "
+             "| max \\|after − before\\| |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        t = r["batch"]["throughput"]
+
+        def mfs(key: str, digits: int = 2) -> str:
+            return cell(t[key]["module_frames_per_s"] / 1e6, t[key]["module_frames_per_s_median"] / 1e6,
+                        digits) if key in t else "–"
+
+        def speedup(key: str) -> str:
+            return f"{t[key]['module_frames_per_s'] / t['numpy']['module_frames_per_s']:.1f}x" if key in t else "–"
+
+        diff = r["batch"]["max_abs_difference_after_vs_before"]
+        lines.append(
+            f"| {r['n']} | {mfs('ours_before_1_thread')} | {mfs('ours_after_1_thread')} "
+            f"| {mfs('ours_before_all_threads')} | {mfs('ours_after_all_threads')} | {mfs('numpy', 3)} "
+            f"| {speedup('ours_after_1_thread')} | {speedup('ours_after_all_threads')} "
+            f"| {speedup('ours_before_1_thread')} | {max(diff.values()):.2g} |" if diff else
+            f"| {r['n']} | – | {mfs('ours_after_1_thread')} | – | {mfs('ours_after_all_threads')} | {mfs('numpy', 3)} "
+            f"| {speedup('ours_after_1_thread')} | {speedup('ours_after_all_threads')} | – | – |")
+    return "\n".join(lines)
+
+
+def targets(rows: list[dict]) -> str:
+    """Issue 15's targets 1 and 2 at n = 20, from the best repeats of this run."""
+    r = next((r for r in rows if r["n"] == 20), None)
+    if r is None:
+        return ""
+    f, t = r["per_frame"], r["batch"]["throughput"]
+    checks = [("robot.shape(e, out=out) <= 0.5x Pinocchio", f["python_after_us"]["min"] / f["pinocchio_us"]["min"], 0.5,
+               "x", False),
+              ("robot.shape(e) <= 1.0x Pinocchio", f["python_alloc_after_us"]["min"] / f["pinocchio_us"]["min"], 1.0,
+               "x", False),
+              ("batch, 1 thread >= 25x numpy",
+               t["ours_after_1_thread"]["module_frames_per_s"] / t["numpy"]["module_frames_per_s"], 25.0, "x", True)]
+    if "c_before_us" in f:
+        checks.insert(0, ("C <= 1/3 of before", f["c_after_us"]["min"] / f["c_before_us"]["min"], 1 / 3, "", False))
+    parts = [f"{what}: {value:.2f}{unit} ({'met' if (value >= bound if higher else value <= bound) else 'NOT met'})"
+             for what, value, bound, unit, higher in checks]
+    return "Targets at n = 20 (issue 15, best repeats): " + "; ".join(parts) + "."
+
+
+def legend(batch_frames: int, threads_all: int, repeats: int, batch_repeats: int, baseline: dict | None) -> str:
+    before = (f"before = {baseline['ref']} ({baseline['sha'][:12]}), built here side by side with the same flags"
+              if baseline else "no baseline (--baseline none)")
+    return (f"{before}; after = this tree. Per frame: best of {repeats} interleaved repeats (median in "
+            "parentheses), microseconds per call; Python = robot.shape(e, out=out) with out preallocated, alloc = "
+            "robot.shape(e) (a new Shape per call), both sensor Euler angles -> joint angles and all poses; "
+            "C = ss_shape_from_euler (bench/bench_core.c); Pinocchio = forwardKinematics + updateFramePlacements "
+            "(joint angles -> poses). Ratios are of best repeats. "
+            f"Batch: T = {batch_frames} frames, best of {batch_repeats} interleaved repeats (median), "
             f"millions of module-frames per second; {threads_all} threads = threads=0 (all cores); "
-            "numpy = snakesense.reference.shape_from_euler; ours/numpy = throughput ratio, target >= 10x.")
+            "numpy = snakesense.reference.shape_from_euler; last column: the largest difference between after's and "
+            "before's outputs on the batch (degrees, mm, matrix entries).")
 
 
 def cli_markdown(cli: dict) -> str:
@@ -323,6 +490,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cli", action="store_true", help="only time the CLI on the generated recording")
     ap.add_argument("--no-cli", action="store_true", help="skip the CLI timing")
     ap.add_argument("--no-sensors", action="store_true", help="skip the sensor-network benchmark (bench_sensors.py)")
+    ap.add_argument("--baseline", default="main", metavar="REF",
+                    help="git commit for the 'before' columns, built side by side (default: main; none: skip)")
     args = ap.parse_args(argv)
     repeats, target_s = (5, 0.02) if args.quick else (15, 0.05)
     batch_frames, batch_repeats = (10_000, 3) if args.quick else (100_000, 7)
@@ -341,21 +510,32 @@ def main(argv: list[str] | None = None) -> int:
 
     exe, c_cmd = build_c()
     print(f"bench: built {exe.relative_to(REPO)}: {' '.join(Path(c).name if c.endswith('.c') else c for c in c_cmd)}")
+    baseline = None if args.baseline.lower() == "none" else build_baseline(args.baseline)
+    exes = {"after": exe}
+    workers = {"after": Worker("snakesense")}
+    if baseline is not None:
+        print(f"bench: before = {baseline['ref']} ({baseline['sha'][:12]})", flush=True)
+        exes["before"] = baseline["c_exe"]
+        workers["before"] = Worker("snakesense_base", baseline["site"])
     rows = []
-    for n in MODULES:
-        print(f"bench: n = {n} ...", flush=True)
-        f = per_frame(n, exe, repeats, target_s)
-        b = batch(n, batch_frames, batch_repeats)
-        ours1, ours_all, peer = (b[k]["module_frames_per_s"] for k in ("ours_1_thread", "ours_all_threads", "numpy"))
-        rows.append({"n": n, "per_frame": f, "batch": b,
-                     "ratio_ours_over_pinocchio": f["python_us"]["min"] / f["pinocchio_us"]["min"],
-                     "speedup_vs_numpy_1_thread": ours1 / peer, "speedup_vs_numpy_all_threads": ours_all / peer})
-    md = "\n\n".join([table(rows, threads_all), legend(batch_frames, threads_all, repeats, batch_repeats)])
+    try:
+        with tempfile.TemporaryDirectory(prefix="snakesense-bench-") as tmp:
+            for n in MODULES:
+                print(f"bench: n = {n} ...", flush=True)
+                f = per_frame(n, exes, workers, repeats, target_s)
+                b = batch(n, batch_frames, batch_repeats, workers, Path(tmp))
+                rows.append({"n": n, "per_frame": f, "batch": b})
+    finally:
+        for w in workers.values():
+            w.close()
+    md = "\n\n".join([frame_table(rows), batch_table(rows, threads_all), targets(rows),
+                       legend(batch_frames, threads_all, repeats, batch_repeats, baseline)])
     data = {"machine": machine_info(c_cmd), "quick": args.quick,
             "settings": {"modules": list(MODULES), "repeats": repeats, "target_seconds_per_repeat": target_s,
                          "batch_frames": batch_frames, "batch_repeats": batch_repeats, "threads_all": threads_all,
                          "robot": "d1 = d2 = 25 mm, joint order yx, tool (0, 0, 40) mm",
-                         "c_build": " ".join(c_cmd)},
+                         "c_build": " ".join(c_cmd),
+                         "baseline": None if baseline is None else {"ref": baseline["ref"], "sha": baseline["sha"]}},
             "results": rows}
     if not args.no_cli:
         data["cli"] = cli_timing(cli_rows, cli_repeats)

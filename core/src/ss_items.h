@@ -49,8 +49,8 @@ SS_ITEM void item_multiply(const ss_real a[9], const ss_real b[9], ss_real c[9])
 typedef void (*item_sincos_fn)(ss_real deg, ss_real *s, ss_real *c);
 typedef ss_real (*item_atan2_fn)(ss_real y, ss_real x);
 
-/* R = Rz(yaw) Ry(pitch) Rx(roll) (ss_matrix_from_euler_deg); 1 if the sincos kernel does not apply. */
-SS_ITEM int item_matrix_from_euler(const ss_real v[3], ss_real *m, size_t stride, item_sincos_fn sincos) {
+/* R = Rz(yaw) Ry(pitch) Rx(roll) (ss_matrix_from_euler_deg); non-zero if the sincos kernel does not apply. */
+SS_ITEM ss_flag item_matrix_from_euler(const ss_real v[3], ss_real *m, size_t stride, item_sincos_fn sincos) {
     ss_real ca, sa, cb, sb, cg, sg;
     sincos(v[0], &sa, &ca);
     sincos(v[1], &sb, &cb);
@@ -122,9 +122,9 @@ SS_ITEM void item_joint_entries_of(ss_joint_order order, const ss_real r[9], ss_
 
 /*
  * The nearest U-joint from those entries: angles {theta_x, theta_y, twist} in degrees and its
- * cos/sin {cx, sx, cy, sy} ((1, 0) for a zero vector). 1 if the atan2 kernel does not apply.
+ * cos/sin {cx, sx, cy, sy} ((1, 0) for a zero vector); non-zero if the atan2 kernel does not apply.
  */
-SS_ITEM int item_joint(const ss_real e[5], ss_real angle_deg[3], ss_real cs[4], item_atan2_fn atan2_rad) {
+SS_ITEM ss_flag item_joint(const ss_real e[5], ss_real angle_deg[3], ss_real cs[4], item_atan2_fn atan2_rad) {
     const ss_real ry = SS_SQRT(e[1] * e[1] + e[0] * e[0]), rx = SS_SQRT(e[3] * e[3] + e[2] * e[2]);
     const int py = ry > SS_C(0.0), px = rx > SS_C(0.0);
     const ss_real iy = SS_C(1.0) / (py ? ry : SS_C(1.0)), ix = SS_C(1.0) / (px ? rx : SS_C(1.0));
@@ -141,9 +141,9 @@ SS_ITEM int item_joint(const ss_real e[5], ss_real angle_deg[3], ss_real cs[4], 
 
 /*
  * ZYX Euler angles (ss_euler_deg_from_matrix) from entries 0, 1, 3, 4, 6, 7, 8 of a rotation;
- * 1 if the atan2 kernel does not apply.
+ * non-zero if the atan2 kernel does not apply.
  */
-SS_ITEM int item_euler(ss_real m0, ss_real m1, ss_real m3, ss_real m4, ss_real m6, ss_real m7, ss_real m8,
+SS_ITEM ss_flag item_euler(ss_real m0, ss_real m1, ss_real m3, ss_real m4, ss_real m6, ss_real m7, ss_real m8,
                        ss_real rpy_deg[3], item_atan2_fn atan2_rad) {
     const ss_real cos_pitch = SS_SQRT(m0 * m0 + m3 * m3);
     const int lock = !(cos_pitch > SS_GIMBAL_EPSILON); /* gimbal lock: roll = 0, all of it in yaw */

@@ -83,10 +83,13 @@ static inline double ss_atan2_kernel(double y, double x) {
     return copysign(r, y);
 }
 
-/* 1 where ss_atan2_kernel does not apply: both arguments zero, or one infinite or NaN. */
-static inline int ss_atan2_special(double y, double x) {
+/* Flags of the kernels' special cases: 64 bits, as wide as a double (no packing in vector code). */
+typedef int64_t ss_flag;
+
+/* Non-zero where ss_atan2_kernel does not apply: both arguments zero, or one infinite or NaN. */
+static inline ss_flag ss_atan2_special(double y, double x) {
     const double sum = fabs(x) + fabs(y); /* 0 for two zeros, NaN or inf for NaN or inf (or huge: libm then) */
-    return !(sum > 0.0) | !(sum <= DBL_MAX);
+    return (ss_flag)(!(sum > 0.0) | !(sum <= DBL_MAX));
 }
 
 static inline double ss_atan2(double y, double x) {
@@ -111,30 +114,33 @@ static const double COS_C[6] = {-1.13585365213876817300e-11, 2.08757008419747316
 /* The kernel for |deg| < 1e9 (larger angles give garbage, never undefined behaviour), branch-free
  * so that loops vectorise; ss_sincos_deg adds the rest. */
 static inline void ss_sincos_deg_kernel(double deg, double *s, double *c) {
-    /* k = the nearest quadrant, by the 1.5 * 2^52 trick: the sum's last mantissa bits hold k in
-     * two's complement (k mod 4 included), and no conversion to an integer type is needed. */
-    const double shifted = deg * (1.0 / 90.0) + 0x1.8p52;
-    const double k = shifted - 0x1.8p52;
+    /* The quadrant k = trunc(deg / 90 + copysign(0.5, deg)), the rounding of the first version
+     * of this kernel (so that results are those of before, bit for bit), in doubles only: the
+     * 1.5 * 2^52 trick rounds to an integer, a select makes it trunc, and the last mantissa
+     * bits of k + 1.5 * 2^52 hold k in two's complement (k mod 4 included). No conversion to
+     * an integer type, whose overflow would be undefined for the huge angles this kernel is
+     * not meant for (the caller redoes those), and whose 32-bit lanes would halve AVX-512's. */
+    const double big = 0x1.8p52, t = deg * (1.0 / 90.0) + copysign(0.5, deg);
+    const double nearest = (t + big) - big;
+    const double k = nearest - (fabs(nearest) > fabs(t) ? copysign(1.0, t) : 0.0); /* x - 0 is x, -0 too */
+    const double shifted = k + big;
     const double r = deg - 90.0 * k; /* exact, |r| <= 45 (+ rounding) */
     const double x = r * SS_RAD_FROM_DEG, z = x * x;
-    /* Cephes' polynomials, by Estrin's scheme (see ss_atan2_kernel) */
-    const double z2 = z * z, z4 = z2 * z2;
-    const double sp = (SIN_C[5] + SIN_C[4] * z) + (SIN_C[3] + SIN_C[2] * z) * z2 + (SIN_C[1] + SIN_C[0] * z) * z4;
-    const double cp = (COS_C[5] + COS_C[4] * z) + (COS_C[3] + COS_C[2] * z) * z2 + (COS_C[1] + COS_C[0] * z) * z4;
-    const double sr = x + x * z * sp;
-    const double cr = 1.0 - 0.5 * z + z2 * cp;
+    const double sr =
+        x + x * z * (((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z + SIN_C[5]);
+    const double cr = 1.0 - 0.5 * z +
+        z * z * (((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z + COS_C[5]);
     uint64_t q;
     memcpy(&q, &shifted, sizeof q);
-    { /* quadrant k mod 4; selects of values (see ss_atan2_kernel) */
-        const int odd = (int)(q & 1u), flip_s = (int)(q & 2u), flip_c = (int)((q + 1u) & 2u);
-        const double vs = odd ? cr : sr, vc = odd ? sr : cr;
-        *s = flip_s ? -vs : vs;
-        *c = flip_c ? -vc : vc;
+    { /* quadrant k mod 4; selects of values (see ss_atan2_kernel), on 64-bit conditions (full vector lanes) */
+        const double vs = (q & 1u) != 0 ? cr : sr, vc = (q & 1u) != 0 ? sr : cr;
+        *s = (q & 2u) != 0 ? -vs : vs;
+        *c = ((q + 1u) & 2u) != 0 ? -vc : vc;
     }
 }
 
 /* 1 where ss_sincos_deg_kernel does not apply: huge, infinite or NaN. */
-static inline int ss_sincos_deg_special(double deg) { return !(fabs(deg) < 1e9); }
+static inline ss_flag ss_sincos_deg_special(double deg) { return (ss_flag)!(fabs(deg) < 1e9); }
 
 static inline void ss_sincos_deg(double deg, double *s, double *c) {
     if (ss_sincos_deg_special(deg)) { /* leave it to libm */
@@ -158,6 +164,7 @@ static inline void ss_sincos_deg(float deg, float *s, float *c) {
 static inline float ss_atan2f(float y, float x) { return atan2f(y, x); } /* a function to point at */
 #define SS_SINCOS_DEG ss_sincos_deg
 #define SS_SINCOS_DEG_KERNEL ss_sincos_deg
+typedef int ss_flag;
 #define SS_SINCOS_DEG_SPECIAL(d) 0
 #define SS_ATAN2_KERNEL ss_atan2f
 #define SS_ATAN2_SPECIAL(y, x) 0

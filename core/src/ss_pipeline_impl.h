@@ -16,6 +16,37 @@
 #include "ss_items.h"
 #include "ss_math.h"
 
+/* for (k = 0; k < lanes; ++k), lanes a multiple of SS_PIPELINE_LANES, in whole vectors: the inner
+ * loop's constant trip count spares the vectoriser its remainder loops (code size, branches). */
+#define SS_LANES(k, lanes)                                                                   \
+    for (size_t k##_vector = 0; k##_vector < (lanes); k##_vector += SS_PIPELINE_LANES)        \
+        for (k = k##_vector; k < k##_vector + SS_PIPELINE_LANES; ++k)
+
+/*
+ * next = lo * J(k) (ss_matrix_multiply) without the product with J's structural zero (entry 3 for
+ * "yx", 1 for "xy"): the same sums but for the sign of an exact zero, which no output tells apart
+ * (core/tests/test_pipeline.c compares with the per-step functions).
+ */
+SS_ITEM void item_chain_yx(const ss_real lo[9], ss_real J[9][SS_PIPELINE_BLOCK], size_t k, ss_real next[9]) {
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const ss_real a0 = lo[3 * i], a1 = lo[3 * i + 1], a2 = lo[3 * i + 2];
+        next[3 * i] = a0 * J[0][k] + a2 * J[6][k];
+        next[3 * i + 1] = a0 * J[1][k] + a1 * J[4][k] + a2 * J[7][k];
+        next[3 * i + 2] = a0 * J[2][k] + a1 * J[5][k] + a2 * J[8][k];
+    }
+}
+
+SS_ITEM void item_chain_xy(const ss_real lo[9], ss_real J[9][SS_PIPELINE_BLOCK], size_t k, ss_real next[9]) {
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const ss_real a0 = lo[3 * i], a1 = lo[3 * i + 1], a2 = lo[3 * i + 2];
+        next[3 * i] = a0 * J[0][k] + a1 * J[3][k] + a2 * J[6][k];
+        next[3 * i + 1] = a1 * J[4][k] + a2 * J[7][k];
+        next[3 * i + 2] = a0 * J[2][k] + a1 * J[5][k] + a2 * J[8][k];
+    }
+}
+
 /* A placed body: position and matrix to out (where wanted), the entries its Euler angles need to E. */
 SS_ITEM void item_place(const ss_shape *out, size_t body, const ss_real m[9], const ss_real p[3],
                         ss_real E[7][2 * SS_PIPELINE_BLOCK], size_t slot) {
@@ -54,12 +85,12 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     const size_t stride = RS;
     ss_real v[9 * K];      /* the block's input, padded */
     ss_real R[9 * RS];     /* world_from_platform per item, column 1 + k; column 0 is the item before the block */
-    ss_real cs[4][K];      /* cx, sx, cy, sy of each item's joint */
+    ss_real J[9][K];       /* each item's joint rotation (the nearest U-joint), row-major entries */
     ss_real ang[3][K];     /* theta_x, theta_y, twist of each item's joint, degrees */
     ss_real E[7][2 * K];   /* entries 0, 1, 3, 4, 6, 7, 8 of each placed body's p0_from_body */
     ss_real rpy[3][2 * K]; /* its Euler angles */
     size_t k, frame, index, bodies = 0, first_body = 0;
-    int special = 0;
+    ss_flag special = 0;
 
     {
         static const ss_real pad[4][9] = {{0, 0, 0}, {1, 0, 0, 0}, {1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0}};
@@ -75,16 +106,16 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
         for (k = 0; k < 9; ++k) R[k * RS] = carry->world_from_prev[k];
         switch (kind) {
         case SS_PIPELINE_EULER:
-            for (k = 0; k < lanes; ++k) special |= item_matrix_from_euler(v + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG_KERNEL);
+            SS_LANES(k, lanes) special |= item_matrix_from_euler(v + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG_KERNEL);
             if (special) {
                 for (k = 0; k < count; ++k) (void)item_matrix_from_euler(v + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG);
             }
             break;
         case SS_PIPELINE_QUATERNION:
-            for (k = 0; k < lanes; ++k) item_matrix_from_quaternion(v + 4 * k, R + 1 + k, RS);
+            SS_LANES(k, lanes) item_matrix_from_quaternion(v + 4 * k, R + 1 + k, RS);
             break;
         default:
-            for (k = 0; k < lanes; ++k) {
+            SS_LANES(k, lanes) {
                 int e;
                 for (e = 0; e < 9; ++e) SS_AT(R + 1 + k, e) = v[9 * k + e];
             }
@@ -105,13 +136,14 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
 
         /* ---- 2. relative rotations and their nearest U-joints (an item starting a frame gets a throwaway one) ---- */
         special = 0;
-        for (k = 0; k < lanes; ++k) {
-            ss_real e[5], a[3], c[4];
+        SS_LANES(k, lanes) {
+            ss_real e[5], a[3], c[4], m[9];
             int i;
             item_joint_entries(order, R + k, R + 1 + k, stride, e);
             special |= item_joint(e, a, c, SS_ATAN2_KERNEL);
             for (i = 0; i < 3; ++i) ang[i][k] = a[i];
-            for (i = 0; i < 4; ++i) cs[i][k] = c[i];
+            item_joint_matrix(order, c, m);
+            for (i = 0; i < 9; ++i) J[i][k] = m[i];
         }
         if (special) {
             for (k = 0; k < count; ++k) {
@@ -123,20 +155,28 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             }
         }
     } else {
-        for (k = 0; k < lanes; ++k) {
+        SS_LANES(k, lanes) {
             const ss_real x = v[2 * k], y = v[2 * k + 1];
-            const int sp = SS_SINCOS_DEG_SPECIAL(x) | SS_SINCOS_DEG_SPECIAL(y);
+            const ss_flag sp = SS_SINCOS_DEG_SPECIAL(x) | SS_SINCOS_DEG_SPECIAL(y);
             special |= sp;
-            SS_SINCOS_DEG_KERNEL(x, &cs[1][k], &cs[0][k]); /* special items: redone below */
-            SS_SINCOS_DEG_KERNEL(y, &cs[3][k], &cs[2][k]);
+            ss_real c[4], m[9];
+            int i;
+            SS_SINCOS_DEG_KERNEL(x, &c[1], &c[0]); /* special items: redone below */
+            SS_SINCOS_DEG_KERNEL(y, &c[3], &c[2]);
+            item_joint_matrix(order, c, m);
+            for (i = 0; i < 9; ++i) J[i][k] = m[i];
             ang[0][k] = x;
             ang[1][k] = y;
             ang[2][k] = SS_C(0.0);
         }
         if (special) {
             for (k = 0; k < count; ++k) {
-                SS_SINCOS_DEG(v[2 * k], &cs[1][k], &cs[0][k]);
-                SS_SINCOS_DEG(v[2 * k + 1], &cs[3][k], &cs[2][k]);
+                ss_real c[4], m[9];
+                int i;
+                SS_SINCOS_DEG(v[2 * k], &c[1], &c[0]);
+                SS_SINCOS_DEG(v[2 * k + 1], &c[3], &c[2]);
+                item_joint_matrix(order, c, m);
+                for (i = 0; i < 9; ++i) J[i][k] = m[i];
             }
         }
     }
@@ -157,15 +197,14 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             if (joints_in || index > 0) { /* module j: Trans_z(d1) Rot(joint) Trans_z(d2) */
                 const size_t j = joints_in ? index : index - 1, at = frame * n + j, body = frame * sensors + j;
                 const ss_real d1 = robot->d1_mm[j], d2 = robot->d2_mm[j];
-                const ss_real c4[4] = {cs[0][k], cs[1][k], cs[2][k], cs[3][k]};
-                ss_real jm[9], next[9];
+                ss_real next[9];
                 if (!joints_in || out->joint_deg != in - 2 * first_item) {
                     out->joint_deg[2 * at] = ang[0][k];
                     out->joint_deg[2 * at + 1] = ang[1][k];
                 }
                 if (out->twist_deg != NULL) out->twist_deg[at] = ang[2][k];
-                item_joint_matrix(order, c4, jm);
-                item_multiply(lo, jm, next);
+                if (order == SS_JOINT_ORDER_YX) item_chain_yx(lo, J, k, next);
+                else item_chain_xy(lo, J, k, next);
                 p[0] += d1 * lo[2] + d2 * next[2];
                 p[1] += d1 * lo[5] + d2 * next[5];
                 p[2] += d1 * lo[8] + d2 * next[8];
@@ -200,7 +239,7 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             E[1][k] = E[2][k] = E[4][k] = E[5][k] = SS_C(0.0);
         }
         special = 0;
-        for (k = 0; k < body_lanes; ++k) {
+        SS_LANES(k, body_lanes) {
             ss_real a[3];
             special |= item_euler(E[0][k], E[1][k], E[2][k], E[3][k], E[4][k], E[5][k], E[6][k], a, SS_ATAN2_KERNEL);
             rpy[0][k] = a[0];

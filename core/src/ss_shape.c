@@ -88,3 +88,11 @@ ss_status ss_forward_batch(const ss_robot *robot, size_t frames, const ss_real *
                            size_t *failed_frame) {
     return ss_pipeline_run(robot, SS_PIPELINE_JOINTS, frames, joint_deg, out, failed_frame, SS_PIPELINE_AUTO);
 }
+
+const char *ss_shape_simd(void) {
+    switch (ss_pipeline_best_variant()) {
+    case SS_PIPELINE_AVX512: return "avx512";
+    case SS_PIPELINE_AVX2: return "avx2";
+    default: return "portable";
+    }
+}

@@ -1332,8 +1332,24 @@ static double sincos_error(double deg) {
     return fmax(fabs(s - ts), fabs(c - tc));
 }
 
+/* The kernel as first written, with a long conversion for the quadrant: ss_sincos_deg must match it bit for bit. */
+static void sincos_first_version(double deg, double *s, double *c) {
+    static const double sc[6] = {1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
+                                 -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1};
+    static const double cc[6] = {-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
+                                 2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2};
+    const long k = (long)(deg * (1.0 / 90.0) + copysign(0.5, deg));
+    const double r = deg - 90.0 * (double)k, x = r * 0.017453292519943295769236907684886, z = x * x;
+    const double sr = x + x * z * (((((sc[0] * z + sc[1]) * z + sc[2]) * z + sc[3]) * z + sc[4]) * z + sc[5]);
+    const double cr = 1.0 - 0.5 * z + z * z * (((((cc[0] * z + cc[1]) * z + cc[2]) * z + cc[3]) * z + cc[4]) * z + cc[5]);
+    const int odd = (int)(k & 1);
+    const double sign_s = 1.0 - (double)(k & 2), sign_c = 1.0 - (double)((k + 1) & 2);
+    *s = sign_s * (odd ? cr : sr);
+    *c = sign_c * (odd ? sr : cr);
+}
+
 static void test_sincos(void) {
-    long i;
+    long i, differ = 0;
     int k, exact = 1;
     worst w[6];
     static const char *const what[6] = {"uniform |deg| <= 720", "near multiples of 45", "tiny and subnormal",
@@ -1371,6 +1387,16 @@ static void test_sincos(void) {
         printf("info [%s] ss_sincos_deg %-26s max error %.3g\n", BUILD_NAME, what[k], w[k].max);
     }
     check(exact, "ss_sincos_deg: multiples of 90 deg give exact zeros and ones");
+    for (i = 0; i < 3000000; ++i) { /* the vectorisable rewrite rounds the quadrant exactly as before */
+        double deg = i % 3 == 0 ? uniform(-1e6, 1e6) : i % 3 == 1 ? uniform(-720, 720) : 45.0 * (double)(long)uniform(-40, 41);
+        double s, c, s0, c0;
+        if (i % 5 == 0) deg = nextafter(deg, i % 2 ? 1e9 : -1e9);
+        ss_sincos_deg(deg, &s, &c);
+        sincos_first_version(deg, &s0, &c0);
+        differ += memcmp(&s, &s0, sizeof s) != 0 || memcmp(&c, &c0, sizeof c) != 0;
+    }
+    check(differ == 0, "ss_sincos_deg bit-identical to its first version (long-converted quadrant): %ld of 3000000 differ",
+          differ);
 }
 #endif
 

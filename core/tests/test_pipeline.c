@@ -301,6 +301,8 @@ int main(void) {
     }
     check(ss_pipeline_variant_available(SS_PIPELINE_PORTABLE) && ss_pipeline_variant_available(SS_PIPELINE_AUTO),
           "the portable variant is always there");
+    check(strcmp(ss_shape_simd(), g_variant_name[ss_pipeline_best_variant()]) == 0,
+          "ss_shape_simd() names the variant the pipeline picks: %s", ss_shape_simd());
     {
         ss_robot robot;
         ss_real e[6] = {0}, j[2];

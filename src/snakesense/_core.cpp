@@ -285,6 +285,7 @@ NB_MODULE(_core, m) {
     m.doc() = "snakesense C core (private; use snakesense.Robot)";
     m.attr("MAX_MODULES") = SS_MAX_MODULES;
     m.attr("QUATERNION_NORM_TOLERANCE") = SS_QUATERNION_NORM_TOLERANCE;
+    m.attr("SIMD") = ss_shape_simd();  // the pipeline's instruction set on this CPU (ss_shape.h)
     nb::class_<ShapeBuffer>(m, "ShapeBuffer")
         .def(nb::init<size_t, long>(), nb::arg("modules"), nb::arg("frames"))
         .def_prop_ro("array", [](nb::handle self) {

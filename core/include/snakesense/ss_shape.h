@@ -123,6 +123,12 @@ ss_status ss_forward_batch(const ss_robot *robot, size_t frames, const ss_real *
 ss_status ss_shape_from_matrix_batch(const ss_robot *robot, size_t frames, const ss_real *world_from_sensor,
                                      const ss_shape *out, size_t *failed_frame);
 
+/**
+ * The instruction set the pipeline runs with on this CPU: "avx512", "avx2" or "portable"
+ * (plain C; always the case in the float build and off x86-64). Static string, never NULL.
+ */
+const char *ss_shape_simd(void);
+
 #ifdef __cplusplus
 }
 #endif
