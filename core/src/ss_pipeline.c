@@ -3,6 +3,8 @@
 
 #include "ss_math.h"
 
+#include <stdint.h>
+
 #define SS_BLOCK_NAME ss_pipeline_block_portable
 #define SS_BLOCK_TARGET
 #include "ss_pipeline_impl.h"
@@ -25,6 +27,23 @@
 #include "ss_pipeline_impl.h"
 #undef SS_BLOCK_NAME
 #undef SS_BLOCK_TARGET
+
+#include <immintrin.h>
+
+/* dst = src with non-temporal stores (no read of dst's lines first, nothing left in the cache):
+ * a large batch's outputs are written once and not read back soon, and on a memory-bound
+ * machine the read-for-ownership of every output line is half the traffic. */
+__attribute__((target("avx2"))) static void stream_avx2(ss_real *dst, const ss_real *src, size_t count) {
+    for (; count > 0 && ((uintptr_t)dst & 31u) != 0; --count) *dst++ = *src++;
+    for (; count >= 4; count -= 4, dst += 4, src += 4) _mm256_stream_pd(dst, _mm256_loadu_pd(src));
+    for (; count > 0; --count) *dst++ = *src++;
+}
+
+__attribute__((target("avx512f"))) static void stream_avx512(ss_real *dst, const ss_real *src, size_t count) {
+    for (; count > 0 && ((uintptr_t)dst & 63u) != 0; --count) *dst++ = *src++;
+    for (; count >= 8; count -= 8, dst += 8, src += 8) _mm512_stream_pd(dst, _mm512_loadu_pd(src));
+    for (; count > 0; --count) *dst++ = *src++;
+}
 
 static int cpu_avx2(void) { return __builtin_cpu_supports("avx2"); }
 
@@ -118,35 +137,98 @@ static block_fn variant_block(ss_pipeline_variant variant) {
     return ss_pipeline_block_portable;
 }
 
+#if SS_PIPELINE_X86
+/* Bodies and joints written by items [0, item) of a call: where item's block starts writing. */
+static void outputs_before(ss_pipeline_input kind, size_t n, size_t item, size_t *body, size_t *joint) {
+    if (kind == SS_PIPELINE_JOINTS) {
+        const size_t frame = item / n, j = item % n;
+        *body = frame * (n + 1) + j;
+        *joint = item;
+    } else {
+        const size_t frame = item / (n + 1), s = item % (n + 1), j = s == 0 ? 0 : s - 1;
+        *body = frame * (n + 1) + j;
+        *joint = frame * n + j;
+    }
+}
+#endif
+
+/* Batches whose outputs exceed this many bytes go out through non-temporal stores (x86 variants). */
+#ifndef SS_PIPELINE_STREAM_BYTES
+#define SS_PIPELINE_STREAM_BYTES (4u << 20)
+#endif
+
+typedef void (*stream_fn)(ss_real *dst, const ss_real *src, size_t count);
+
 ss_status ss_pipeline_run(const ss_robot *robot, ss_pipeline_input kind, size_t frames, const ss_real *in,
                           const ss_shape *out, size_t *failed_frame, ss_pipeline_variant variant) {
     static const ss_real identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
     const block_fn block = variant_block(variant);
     ss_pipeline_carry carry;
-    size_t per_frame, width, items, first, k;
+    size_t n, per_frame, width, items, first, k;
+    stream_fn stream = NULL;
+#if SS_PIPELINE_X86
+    /* Staging for streamed outputs: one block's joints (<= K) and bodies (<= 2K). */
+    ss_real st_joint[2 * SS_PIPELINE_BLOCK], st_twist[SS_PIPELINE_BLOCK], st_xyz[6 * SS_PIPELINE_BLOCK];
+    ss_real st_matrix[18 * SS_PIPELINE_BLOCK], st_rpy[6 * SS_PIPELINE_BLOCK];
+    ss_shape stage;
+#endif
     if (failed_frame != NULL) *failed_frame = 0;
     if (block == NULL || robot == NULL || out == NULL || out->joint_deg == NULL || in == NULL ||
         robot->modules < 1 || robot->modules > SS_MAX_MODULES || input_width(kind) == 0)
         return SS_ERROR_ARGUMENT;
-    per_frame = (size_t)robot->modules + (kind == SS_PIPELINE_JOINTS ? 0 : 1);
+    n = (size_t)robot->modules;
+    per_frame = n + (kind == SS_PIPELINE_JOINTS ? 0 : 1);
     width = input_width(kind);
     items = frames * per_frame;
+#if SS_PIPELINE_X86
+    if (block == ss_pipeline_block_avx512) stream = stream_avx512;
+    if (block == ss_pipeline_block_avx2) stream = stream_avx2;
+    if (frames * (3 * n + 15 * (n + 1)) * sizeof(ss_real) < SS_PIPELINE_STREAM_BYTES) stream = NULL;
+    stage.joint_deg = st_joint;
+    stage.twist_deg = out->twist_deg != NULL ? st_twist : NULL;
+    stage.xyz_mm = out->xyz_mm != NULL ? st_xyz : NULL;
+    stage.matrix = out->matrix != NULL ? st_matrix : NULL;
+    stage.rpy_deg = out->rpy_deg != NULL ? st_rpy : NULL;
+#endif
     for (k = 0; k < 9; ++k) carry.world_from_prev[k] = carry.p0_from_body[k] = identity[k];
     carry.xyz_mm[0] = carry.xyz_mm[1] = carry.xyz_mm[2] = SS_C(0.0);
+    carry.body_base = carry.joint_base = 0;
     for (first = 0; first < items;) {
-        const size_t count = items - first < SS_PIPELINE_BLOCK ? items - first : SS_PIPELINE_BLOCK;
+        const size_t span = items - first < SS_PIPELINE_BLOCK ? items - first : SS_PIPELINE_BLOCK;
         const ss_real *block_in = in + first * width;
         ss_status st;
-        const size_t bad = ss_pipeline_first_bad(kind, block_in, count, &st);
-        if (bad < count) { /* finish the frames before the bad one, then report it */
-            const size_t bad_frame = (first + bad) / per_frame, done = bad_frame * per_frame;
-            if (done > first) block(robot, kind, first, done - first, block_in, out, &carry);
+        const size_t bad = ss_pipeline_first_bad(kind, block_in, span, &st);
+        const size_t bad_frame = (first + bad) / per_frame, done = bad_frame * per_frame;
+        size_t count = span;
+        if (bad < span) count = done > first ? done - first : 0; /* finish the frames before the bad one */
+        if (count > 0 && stream == NULL) block(robot, kind, first, count, block_in, out, &carry);
+#if SS_PIPELINE_X86
+        if (count > 0 && stream != NULL) { /* into the staging arrays, then out in one streamed copy per output */
+            size_t b0, j0, b1, j1;
+            outputs_before(kind, n, first, &b0, &j0);
+            outputs_before(kind, n, first + count, &b1, &j1);
+            carry.body_base = b0;
+            carry.joint_base = j0;
+            block(robot, kind, first, count, block_in, &stage, &carry);
+            stream(out->joint_deg + 2 * j0, st_joint, 2 * (j1 - j0));
+            if (out->twist_deg != NULL) stream(out->twist_deg + j0, st_twist, j1 - j0);
+            if (out->xyz_mm != NULL) stream(out->xyz_mm + 3 * b0, st_xyz, 3 * (b1 - b0));
+            if (out->matrix != NULL) stream(out->matrix + 9 * b0, st_matrix, 9 * (b1 - b0));
+            if (out->rpy_deg != NULL) stream(out->rpy_deg + 3 * b0, st_rpy, 3 * (b1 - b0));
+        }
+#endif
+        if (bad < span) {
+#if SS_PIPELINE_X86
+            if (stream != NULL) _mm_sfence();
+#endif
             if (failed_frame != NULL) *failed_frame = bad_frame;
             return st;
         }
-        block(robot, kind, first, count, block_in, out, &carry);
         first += count;
     }
+#if SS_PIPELINE_X86
+    if (stream != NULL) _mm_sfence(); /* the streamed stores are seen before the caller's next ones */
+#endif
     if (failed_frame != NULL) *failed_frame = frames;
     return SS_OK;
 }

@@ -76,9 +76,10 @@ int ss_pipeline_variant_available(ss_pipeline_variant variant);
 
 /* What a variant's stages need (shared by the variants, defined in ss_pipeline.c). */
 typedef struct {
-    ss_real p0_from_body[9]; /* the chain: orientation of the last placed body */
-    ss_real xyz_mm[3];       /* and its origin */
+    ss_real p0_from_body[9];    /* the chain: orientation of the last placed body */
+    ss_real xyz_mm[3];          /* and its origin */
     ss_real world_from_prev[9]; /* the sensor matrix of the item before the block */
+    size_t body_base, joint_base; /* out's pointers address this body and joint (0: the call's first) */
 } ss_pipeline_carry;
 
 /* Checks one block's input; the index of its first bad item or `count`, and that item's status. */

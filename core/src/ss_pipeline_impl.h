@@ -195,7 +195,8 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
                 p[0] = p[1] = p[2] = SS_C(0.0);
             }
             if (joints_in || index > 0) { /* module j: Trans_z(d1) Rot(joint) Trans_z(d2) */
-                const size_t j = joints_in ? index : index - 1, at = frame * n + j, body = frame * sensors + j;
+                const size_t j = joints_in ? index : index - 1, at = frame * n + j - carry->joint_base;
+                const size_t body = frame * sensors + j - carry->body_base;
                 const ss_real d1 = robot->d1_mm[j], d2 = robot->d2_mm[j];
                 ss_real next[9];
                 if (!joints_in || out->joint_deg != in - 2 * first_item) {

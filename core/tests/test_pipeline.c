@@ -239,13 +239,12 @@ static void check_case(int n, ss_joint_order order, int mounted, ss_pipeline_inp
 }
 
 /* A bad frame in the middle of a batch: earlier frames complete and identical, its index reported. */
-static void check_bad_frame(int n, ss_pipeline_input kind) {
-    enum { T = 40 };
+static void check_bad_frame(int n, ss_pipeline_input kind, size_t T, size_t bad) {
     ss_robot robot;
     outputs good, got;
     ss_real *in = xmalloc((size_t)T * 9 * (size_t)(n + 1) * sizeof(ss_real));
     const size_t per = g_width[kind] * (size_t)(kind == SS_PIPELINE_JOINTS ? n : n + 1);
-    const size_t bad = 17, item = (size_t)(n / 2);
+    const size_t item = (size_t)(n / 2);
     size_t f, failed;
     ss_status st, want = SS_ERROR_NOT_FINITE;
     int v;
@@ -295,9 +294,15 @@ int main(void) {
                 check_case(modules[m], (ss_joint_order)order, 1, (ss_pipeline_input)kind, 23, 1);
             }
     for (kind = 0; kind < 4; ++kind) {
-        check_bad_frame(1, (ss_pipeline_input)kind);
-        check_bad_frame(20, (ss_pipeline_input)kind);
-        check_bad_frame(40, (ss_pipeline_input)kind);
+        check_bad_frame(1, (ss_pipeline_input)kind, 40, 17);
+        check_bad_frame(20, (ss_pipeline_input)kind, 40, 17);
+        check_bad_frame(40, (ss_pipeline_input)kind, 40, 17);
+    }
+    /* Batches whose outputs exceed SS_PIPELINE_STREAM_BYTES leave through non-temporal stores
+     * in the x86 variants (4 MB: 2000 frames of 20 modules are 6 MB): same results. */
+    for (kind = 0; kind < 4; ++kind) {
+        check_case(20, SS_JOINT_ORDER_YX, kind == 1, (ss_pipeline_input)kind, 2000, kind == 2);
+        check_bad_frame(20, (ss_pipeline_input)kind, 2000, 1501);
     }
     check(ss_pipeline_variant_available(SS_PIPELINE_PORTABLE) && ss_pipeline_variant_available(SS_PIPELINE_AUTO),
           "the portable variant is always there");
