@@ -47,7 +47,8 @@ SS_ITEM void item_multiply(const ss_real a[9], const ss_real b[9], ss_real c[9])
 
 /* The elementary functions an item is computed with: the full ones, or the pipeline's kernels. */
 typedef void (*item_sincos_fn)(ss_real deg, ss_real *s, ss_real *c);
-typedef ss_real (*item_atan2_fn)(ss_real y, ss_real x);
+/* Three atan2 (radians): non-zero if the kernel's special cases need the full functions. */
+typedef ss_flag (*item_atan2x3_fn)(const ss_real y[3], const ss_real x[3], ss_real r[3]);
 
 /* R = Rz(yaw) Ry(pitch) Rx(roll) (ss_matrix_from_euler_deg); non-zero if the sincos kernel does not apply. */
 SS_ITEM ss_flag item_matrix_from_euler(const ss_real v[3], ss_real *m, size_t stride, item_sincos_fn sincos) {
@@ -124,19 +125,22 @@ SS_ITEM void item_joint_entries_of(ss_joint_order order, const ss_real r[9], ss_
  * The nearest U-joint from those entries: angles {theta_x, theta_y, twist} in degrees and its
  * cos/sin {cx, sx, cy, sy} ((1, 0) for a zero vector); non-zero if the atan2 kernel does not apply.
  */
-SS_ITEM ss_flag item_joint(const ss_real e[5], ss_real angle_deg[3], ss_real cs[4], item_atan2_fn atan2_rad) {
+SS_ITEM ss_flag item_joint(const ss_real e[5], ss_real angle_deg[3], ss_real cs[4], item_atan2x3_fn atan2_rad) {
     const ss_real ry = SS_SQRT(e[1] * e[1] + e[0] * e[0]), rx = SS_SQRT(e[3] * e[3] + e[2] * e[2]);
     const int py = ry > SS_C(0.0), px = rx > SS_C(0.0);
     const ss_real iy = SS_C(1.0) / (py ? ry : SS_C(1.0)), ix = SS_C(1.0) / (px ? rx : SS_C(1.0));
-    angle_deg[0] = atan2_rad(e[2], e[3]) * SS_DEG_FROM_RAD;
-    angle_deg[1] = atan2_rad(e[0], e[1]) * SS_DEG_FROM_RAD;
-    angle_deg[2] = atan2_rad(e[4], ry) * SS_DEG_FROM_RAD;
-    /* selects of values, see ss_atan2_kernel */
+    const ss_real y[3] = {e[2], e[0], e[4]}, x[3] = {e[3], e[1], ry};
+    ss_real r[3];
+    const ss_flag special = atan2_rad(y, x, r);
+    angle_deg[0] = r[0] * SS_DEG_FROM_RAD;
+    angle_deg[1] = r[1] * SS_DEG_FROM_RAD;
+    angle_deg[2] = r[2] * SS_DEG_FROM_RAD;
+    /* selects of values, see ss_atan2_reduce */
     cs[0] = (px ? e[3] : SS_C(1.0)) * ix;
     cs[1] = (px ? e[2] : SS_C(0.0)) * ix;
     cs[2] = (py ? e[1] : SS_C(1.0)) * iy;
     cs[3] = (py ? e[0] : SS_C(0.0)) * iy;
-    return SS_ATAN2_SPECIAL(e[2], e[3]) | SS_ATAN2_SPECIAL(e[0], e[1]) | SS_ATAN2_SPECIAL(e[4], ry);
+    return special;
 }
 
 /*
@@ -144,17 +148,20 @@ SS_ITEM ss_flag item_joint(const ss_real e[5], ss_real angle_deg[3], ss_real cs[
  * non-zero if the atan2 kernel does not apply.
  */
 SS_ITEM ss_flag item_euler(ss_real m0, ss_real m1, ss_real m3, ss_real m4, ss_real m6, ss_real m7, ss_real m8,
-                       ss_real rpy_deg[3], item_atan2_fn atan2_rad) {
+                           ss_real rpy_deg[3], item_atan2x3_fn atan2_rad) {
     const ss_real cos_pitch = SS_SQRT(m0 * m0 + m3 * m3);
     const int lock = !(cos_pitch > SS_GIMBAL_EPSILON); /* gimbal lock: roll = 0, all of it in yaw */
-    const ss_real yy = lock ? -m1 : m3, yx = lock ? m4 : m0;
-    const ss_real roll = atan2_rad(m7, m8) * SS_DEG_FROM_RAD, yaw = atan2_rad(yy, yx) * SS_DEG_FROM_RAD;
+    const ss_real y[3] = {m7, -m6, lock ? -m1 : m3}, x[3] = {m8, cos_pitch, lock ? m4 : m0};
+    ss_real r[3], roll, yaw;
+    const ss_flag special = atan2_rad(y, x, r);
+    roll = r[0] * SS_DEG_FROM_RAD;
+    yaw = r[2] * SS_DEG_FROM_RAD;
     /* (-180, 180]: atan2(-0, x < 0) is -180. x - 0 is x exactly, -0 included. */
-    const ss_real roll_wrapped = roll - (roll <= SS_C(-180.0) ? SS_C(-360.0) : SS_C(0.0));
-    rpy_deg[0] = lock ? SS_C(0.0) : roll_wrapped;
-    rpy_deg[1] = atan2_rad(-m6, cos_pitch) * SS_DEG_FROM_RAD;
+    roll = roll - (roll <= SS_C(-180.0) ? SS_C(-360.0) : SS_C(0.0));
+    rpy_deg[0] = lock ? SS_C(0.0) : roll;
+    rpy_deg[1] = r[1] * SS_DEG_FROM_RAD;
     rpy_deg[2] = yaw - (yaw <= SS_C(-180.0) ? SS_C(-360.0) : SS_C(0.0));
-    return SS_ATAN2_SPECIAL(-m6, cos_pitch) | SS_ATAN2_SPECIAL(m7, m8) | SS_ATAN2_SPECIAL(yy, yx);
+    return special;
 }
 
 #endif /* SS_ITEMS_H */

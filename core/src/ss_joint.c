@@ -8,7 +8,7 @@ ss_status ss_joint_from_matrix(ss_joint_order order, const ss_real r[9], ss_join
     if (r == NULL || joint == NULL || (order != SS_JOINT_ORDER_YX && order != SS_JOINT_ORDER_XY))
         return SS_ERROR_ARGUMENT;
     item_joint_entries_of(order, r, e);
-    (void)item_joint(e, angle_deg, cs, SS_ATAN2);
+    (void)item_joint(e, angle_deg, cs, SS_ATAN2_3);
     joint->theta_x_deg = angle_deg[0];
     joint->theta_y_deg = angle_deg[1];
     joint->twist_deg = angle_deg[2];

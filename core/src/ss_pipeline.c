@@ -125,7 +125,7 @@ size_t ss_pipeline_first_bad(ss_pipeline_input kind, const ss_real *in, size_t c
     return count;
 }
 
-typedef void (*block_fn)(SS_PIPELINE_VARIANT_ARGS);
+typedef size_t (*block_fn)(SS_PIPELINE_VARIANT_ARGS);
 
 static block_fn variant_block(ss_pipeline_variant variant) {
     if (variant == SS_PIPELINE_AUTO) variant = ss_pipeline_best_variant();
@@ -196,33 +196,42 @@ ss_status ss_pipeline_run(const ss_robot *robot, ss_pipeline_input kind, size_t 
     for (first = 0; first < items;) {
         const size_t span = items - first < SS_PIPELINE_BLOCK ? items - first : SS_PIPELINE_BLOCK;
         const ss_real *block_in = in + first * width;
-        ss_status st;
-        const size_t bad = ss_pipeline_first_bad(kind, block_in, span, &st);
-        const size_t bad_frame = (first + bad) / per_frame, done = bad_frame * per_frame;
-        size_t count = span;
-        if (bad < span) count = done > first ? done - first : 0; /* finish the frames before the bad one */
-        if (count > 0 && stream == NULL) block(robot, kind, first, count, block_in, out, &carry);
-#if SS_PIPELINE_X86
-        if (count > 0 && stream != NULL) { /* into the staging arrays, then out in one streamed copy per output */
-            size_t b0, j0, b1, j1;
-            outputs_before(kind, n, first, &b0, &j0);
-            outputs_before(kind, n, first + count, &b1, &j1);
-            carry.body_base = b0;
-            carry.joint_base = j0;
-            block(robot, kind, first, count, block_in, &stage, &carry);
-            stream(out->joint_deg + 2 * j0, st_joint, 2 * (j1 - j0));
-            if (out->twist_deg != NULL) stream(out->twist_deg + j0, st_twist, j1 - j0);
-            if (out->xyz_mm != NULL) stream(out->xyz_mm + 3 * b0, st_xyz, 3 * (b1 - b0));
-            if (out->matrix != NULL) stream(out->matrix + 9 * b0, st_matrix, 9 * (b1 - b0));
-            if (out->rpy_deg != NULL) stream(out->rpy_deg + 3 * b0, st_rpy, 3 * (b1 - b0));
-        }
+        size_t count = span, done;
+        for (;;) {
+            if (stream == NULL) {
+                done = block(robot, kind, first, count, block_in, out, &carry);
+            } else {
+#if SS_PIPELINE_X86 /* into the staging arrays, then out in one streamed copy per output */
+                size_t b0, j0, b1, j1;
+                outputs_before(kind, n, first, &b0, &j0);
+                outputs_before(kind, n, first + count, &b1, &j1);
+                carry.body_base = b0;
+                carry.joint_base = j0;
+                done = block(robot, kind, first, count, block_in, &stage, &carry);
+                if (done == count) {
+                    stream(out->joint_deg + 2 * j0, st_joint, 2 * (j1 - j0));
+                    if (out->twist_deg != NULL) stream(out->twist_deg + j0, st_twist, j1 - j0);
+                    if (out->xyz_mm != NULL) stream(out->xyz_mm + 3 * b0, st_xyz, 3 * (b1 - b0));
+                    if (out->matrix != NULL) stream(out->matrix + 9 * b0, st_matrix, 9 * (b1 - b0));
+                    if (out->rpy_deg != NULL) stream(out->rpy_deg + 3 * b0, st_rpy, 3 * (b1 - b0));
+                }
 #endif
-        if (bad < span) {
+            }
+            if (done == count) break;
+            { /* bad input: finish the frames before the bad one (they are good), then report it */
+                ss_status st;
+                const size_t bad_frame = (first + ss_pipeline_first_bad(kind, block_in, span, &st)) / per_frame;
+                const size_t good = bad_frame * per_frame > first ? bad_frame * per_frame - first : 0;
+                if (good < count && good > 0) {
+                    count = good;
+                    continue;
+                }
 #if SS_PIPELINE_X86
-            if (stream != NULL) _mm_sfence();
+                if (stream != NULL) _mm_sfence();
 #endif
-            if (failed_frame != NULL) *failed_frame = bad_frame;
-            return st;
+                if (failed_frame != NULL) *failed_frame = bad_frame;
+                return st;
+            }
         }
         first += count;
     }

@@ -89,11 +89,15 @@ size_t ss_pipeline_first_bad(ss_pipeline_input kind, const ss_real *in, size_t c
     const ss_robot *robot, ss_pipeline_input kind, size_t first_item, size_t count, const ss_real *in,          \
         const ss_shape *out, ss_pipeline_carry *carry
 
-/* One block: items first_item .. first_item + count - 1 of the call (item = frame * per_frame + index). */
-void ss_pipeline_block_portable(SS_PIPELINE_VARIANT_ARGS);
+/*
+ * One block: items first_item .. first_item + count - 1 of the call (item = frame * per_frame +
+ * index). Returns count, or the index (< count) of the first item with bad input, in which case
+ * it has written nothing (neither out nor carry).
+ */
+size_t ss_pipeline_block_portable(SS_PIPELINE_VARIANT_ARGS);
 #if SS_PIPELINE_X86
-void ss_pipeline_block_avx2(SS_PIPELINE_VARIANT_ARGS);
-void ss_pipeline_block_avx512(SS_PIPELINE_VARIANT_ARGS);
+size_t ss_pipeline_block_avx2(SS_PIPELINE_VARIANT_ARGS);
+size_t ss_pipeline_block_avx512(SS_PIPELINE_VARIANT_ARGS);
 #endif
 
 #endif /* SS_PIPELINE_H */

@@ -16,11 +16,11 @@
 #include "ss_items.h"
 #include "ss_math.h"
 
-/* for (k = 0; k < lanes; ++k), lanes a multiple of SS_PIPELINE_LANES, in whole vectors: the inner
- * loop's constant trip count spares the vectoriser its remainder loops (code size, branches). */
-#define SS_LANES(k, lanes)                                                                   \
-    for (size_t k##_vector = 0; k##_vector < (lanes); k##_vector += SS_PIPELINE_LANES)        \
-        for (k = k##_vector; k < k##_vector + SS_PIPELINE_LANES; ++k)
+/* for (k = 0; k < lanes; ++k) in whole vectors, c the chunk: the inner loop's constant trip count
+ * spares the vectoriser its remainder loops (code size, branches). */
+#define SS_CHUNKS(c, k, lanes)                                                                   \
+    for (size_t c = 0; c < (lanes); c += SS_PIPELINE_LANES)                                      \
+        for (k = c; k < c + SS_PIPELINE_LANES; ++k)
 
 /*
  * next = lo * J(k) (ss_matrix_multiply) without the product with J's structural zero (entry 3 for
@@ -74,16 +74,20 @@ SS_ITEM void item_place(const ss_shape *out, size_t body, const ss_real m[9], co
 #pragma clang fp contract(off) /* no fused multiply-adds: every variant rounds alike */
 #endif
 
-SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
+SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     enum { K = SS_PIPELINE_BLOCK, RS = SS_PIPELINE_BLOCK + 1 };
     const size_t n = (size_t)robot->modules, sensors = n + 1;
     const int joints_in = kind == SS_PIPELINE_JOINTS;
     const size_t per_frame = joints_in ? n : sensors;
     const ss_joint_order order = robot->joint_order;
-    /* The vector loops run over whole vectors: items count .. lanes - 1 are padding (identity rotations). */
+    /* The vector loops run over whole vectors (chunks of SS_PIPELINE_LANES items), reading the
+     * input in place but for the last, partial chunk: that comes from `tail`, padded with
+     * harmless items (zero angles, identity rotations). */
     const size_t lanes = (count + SS_PIPELINE_LANES - 1) / SS_PIPELINE_LANES * SS_PIPELINE_LANES;
+    const size_t whole = count / SS_PIPELINE_LANES * SS_PIPELINE_LANES;
+    const size_t width = joints_in ? 2 : kind == SS_PIPELINE_EULER ? 3 : kind == SS_PIPELINE_QUATERNION ? 4 : 9;
     const size_t stride = RS;
-    ss_real v[9 * K];      /* the block's input, padded */
+    ss_real tail[9 * SS_PIPELINE_LANES];
     ss_real R[9 * RS];     /* world_from_platform per item, column 1 + k; column 0 is the item before the block */
     ss_real J[9][K];       /* each item's joint rotation (the nearest U-joint), row-major entries */
     ss_real ang[3][K];     /* theta_x, theta_y, twist of each item's joint, degrees */
@@ -92,34 +96,54 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     size_t k, frame, index, bodies = 0, first_body = 0;
     ss_flag special = 0;
 
-    {
+    if (whole < count) {
         static const ss_real pad[4][9] = {{0, 0, 0}, {1, 0, 0, 0}, {1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0}};
-        const size_t width = joints_in ? 2 : kind == SS_PIPELINE_EULER ? 3 : kind == SS_PIPELINE_QUATERNION ? 4 : 9;
         size_t e;
-        for (k = 0; k < width * count; ++k) v[k] = in[k];
-        for (k = count; k < lanes; ++k)
-            for (e = 0; e < width; ++e) v[width * k + e] = pad[kind][e];
+        for (k = 0; k < width * (count - whole); ++k) tail[k] = in[width * whole + k];
+        for (k = count - whole; k < SS_PIPELINE_LANES; ++k)
+            for (e = 0; e < width; ++e) tail[width * k + e] = pad[kind][e];
     }
+/* for each chunk c of the input, src its first item's w values (a constant), k over its items;
+ * the input of item k is src + w * (k - c). */
+#define SS_INPUT_CHUNKS(c, src, w, k)                                                               \
+    for (size_t c = 0; c < lanes; c += SS_PIPELINE_LANES)                                         \
+        for (const ss_real *src = c < whole ? in + (w) * c : tail; src != NULL; src = NULL)        \
+            for (k = c; k < c + SS_PIPELINE_LANES; ++k)
 
-    /* ---- 1. sensor matrices (or, for forward kinematics, the joints' sines and cosines) ---- */
+    /* ---- 1. sensor matrices (or, for forward kinematics, the joints' sines and cosines); checks ---- */
     if (!joints_in) {
+        const ss_real lo = SS_C(1.0) - (ss_real)SS_QUATERNION_NORM_TOLERANCE;
+        const ss_real hi = SS_C(1.0) + (ss_real)SS_QUATERNION_NORM_TOLERANCE;
         for (k = 0; k < 9; ++k) R[k * RS] = carry->world_from_prev[k];
         switch (kind) {
-        case SS_PIPELINE_EULER:
-            SS_LANES(k, lanes) special |= item_matrix_from_euler(v + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG_KERNEL);
-            if (special) {
-                for (k = 0; k < count; ++k) (void)item_matrix_from_euler(v + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG);
-            }
+        case SS_PIPELINE_EULER: /* NaN and inf are among the sincos kernel's special cases */
+            SS_INPUT_CHUNKS(c, src, 3, k) special |= item_matrix_from_euler(src + 3 * (k - c), R + 1 + k, RS, SS_SINCOS_DEG_KERNEL);
             break;
         case SS_PIPELINE_QUATERNION:
-            SS_LANES(k, lanes) item_matrix_from_quaternion(v + 4 * k, R + 1 + k, RS);
-            break;
-        default:
-            SS_LANES(k, lanes) {
-                int e;
-                for (e = 0; e < 9; ++e) SS_AT(R + 1 + k, e) = v[9 * k + e];
+            SS_INPUT_CHUNKS(c, src, 4, k) {
+                const ss_real *q = src + 4 * (k - c);
+                const ss_real n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+                special |= (ss_flag)(!(n2 >= lo * lo) | !(n2 <= hi * hi)); /* NaN fails too */
+                item_matrix_from_quaternion(q, R + 1 + k, RS);
             }
             break;
+        default:
+            SS_INPUT_CHUNKS(c, src, 9, k) {
+                const ss_real *m = src + 9 * (k - c);
+                int e;
+                for (e = 0; e < 9; ++e) {
+                    special |= (ss_flag)!SS_FINITE(m[e]);
+                    SS_AT(R + 1 + k, e) = m[e];
+                }
+            }
+            break;
+        }
+        if (special) {
+            ss_status st;
+            const size_t bad = ss_pipeline_first_bad(kind, in, count, &st);
+            if (bad < count) return bad; /* nothing written yet */
+            if (kind == SS_PIPELINE_EULER) /* huge angles */
+                for (k = 0; k < count; ++k) (void)item_matrix_from_euler(in + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG);
         }
         index = first_item % sensors;
         for (k = 0; k < count; ++k) { /* sensor mountings: world_from_platform = world_from_sensor * platform_from_sensor^T */
@@ -136,50 +160,54 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
 
         /* ---- 2. relative rotations and their nearest U-joints (an item starting a frame gets a throwaway one) ---- */
         special = 0;
-        SS_LANES(k, lanes) {
-            ss_real e[5], a[3], c[4], m[9];
+        SS_CHUNKS(c, k, lanes) {
+            ss_real e[5], a[3], cs[4], m[9];
             int i;
             item_joint_entries(order, R + k, R + 1 + k, stride, e);
-            special |= item_joint(e, a, c, SS_ATAN2_KERNEL);
+            special |= item_joint(e, a, cs, SS_ATAN2_KERNEL3);
             for (i = 0; i < 3; ++i) ang[i][k] = a[i];
-            item_joint_matrix(order, c, m);
+            item_joint_matrix(order, cs, m);
             for (i = 0; i < 9; ++i) J[i][k] = m[i];
         }
         if (special) {
             for (k = 0; k < count; ++k) {
-                ss_real e[5], a[3], c[4];
+                ss_real e[5], a[3], cs[4];
                 int i;
                 item_joint_entries(order, R + k, R + 1 + k, stride, e);
-                (void)item_joint(e, a, c, SS_ATAN2);
+                (void)item_joint(e, a, cs, SS_ATAN2_3);
                 for (i = 0; i < 3; ++i) ang[i][k] = a[i];
             }
         }
     } else {
-        SS_LANES(k, lanes) {
-            const ss_real x = v[2 * k], y = v[2 * k + 1];
-            const ss_flag sp = SS_SINCOS_DEG_SPECIAL(x) | SS_SINCOS_DEG_SPECIAL(y);
-            special |= sp;
-            ss_real c[4], m[9];
+        SS_INPUT_CHUNKS(c, src, 2, k) {
+            const ss_real *v = src + 2 * (k - c);
+            const ss_real x = v[0], y = v[1];
+            ss_real cs[4], m[9];
             int i;
-            SS_SINCOS_DEG_KERNEL(x, &c[1], &c[0]); /* special items: redone below */
-            SS_SINCOS_DEG_KERNEL(y, &c[3], &c[2]);
-            item_joint_matrix(order, c, m);
+            special |= SS_SINCOS_DEG_SPECIAL(x) | SS_SINCOS_DEG_SPECIAL(y); /* NaN and inf among them */
+            SS_SINCOS_DEG_KERNEL(x, &cs[1], &cs[0]);
+            SS_SINCOS_DEG_KERNEL(y, &cs[3], &cs[2]);
+            item_joint_matrix(order, cs, m);
             for (i = 0; i < 9; ++i) J[i][k] = m[i];
             ang[0][k] = x;
             ang[1][k] = y;
             ang[2][k] = SS_C(0.0);
         }
         if (special) {
-            for (k = 0; k < count; ++k) {
-                ss_real c[4], m[9];
+            ss_status st;
+            const size_t bad = ss_pipeline_first_bad(kind, in, count, &st);
+            if (bad < count) return bad; /* nothing written yet */
+            for (k = 0; k < count; ++k) { /* huge angles */
+                ss_real cs[4], m[9];
                 int i;
-                SS_SINCOS_DEG(v[2 * k], &c[1], &c[0]);
-                SS_SINCOS_DEG(v[2 * k + 1], &c[3], &c[2]);
-                item_joint_matrix(order, c, m);
+                SS_SINCOS_DEG(in[2 * k], &cs[1], &cs[0]);
+                SS_SINCOS_DEG(in[2 * k + 1], &cs[3], &cs[2]);
+                item_joint_matrix(order, cs, m);
                 for (i = 0; i < 9; ++i) J[i][k] = m[i];
             }
         }
     }
+#undef SS_INPUT_CHUNKS
 
     /* ---- 3. the kinematic chain (serial), the joint outputs, the bodies' positions and matrices ---- */
     frame = first_item / per_frame;
@@ -231,7 +259,7 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     }
 
     /* ---- 4. Euler angles of the bodies placed in this block (they are consecutive in out) ---- */
-    if (out->rpy_deg == NULL || bodies == 0) return;
+    if (out->rpy_deg == NULL || bodies == 0) return count;
     {
         const size_t body_lanes = (bodies + SS_PIPELINE_LANES - 1) / SS_PIPELINE_LANES * SS_PIPELINE_LANES;
         ss_real *dst = out->rpy_deg + 3 * first_body;
@@ -240,9 +268,9 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             E[1][k] = E[2][k] = E[4][k] = E[5][k] = SS_C(0.0);
         }
         special = 0;
-        SS_LANES(k, body_lanes) {
+        SS_CHUNKS(c, k, body_lanes) {
             ss_real a[3];
-            special |= item_euler(E[0][k], E[1][k], E[2][k], E[3][k], E[4][k], E[5][k], E[6][k], a, SS_ATAN2_KERNEL);
+            special |= item_euler(E[0][k], E[1][k], E[2][k], E[3][k], E[4][k], E[5][k], E[6][k], a, SS_ATAN2_KERNEL3);
             rpy[0][k] = a[0];
             rpy[1][k] = a[1];
             rpy[2][k] = a[2];
@@ -250,7 +278,7 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
         if (special) {
             for (k = 0; k < bodies; ++k) {
                 ss_real a[3];
-                (void)item_euler(E[0][k], E[1][k], E[2][k], E[3][k], E[4][k], E[5][k], E[6][k], a, SS_ATAN2);
+                (void)item_euler(E[0][k], E[1][k], E[2][k], E[3][k], E[4][k], E[5][k], E[6][k], a, SS_ATAN2_3);
                 rpy[0][k] = a[0];
                 rpy[1][k] = a[1];
                 rpy[2][k] = a[2];
@@ -262,4 +290,5 @@ SS_BLOCK_TARGET void SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             dst[3 * k + 2] = rpy[2][k];
         }
     }
+    return count;
 }

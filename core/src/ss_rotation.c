@@ -21,7 +21,7 @@ ss_status ss_matrix_from_quaternion(const ss_real q[4], ss_real m[9]) {
 }
 
 void ss_euler_deg_from_matrix(const ss_real m[9], ss_real rpy_deg[3]) {
-    (void)item_euler(m[0], m[1], m[3], m[4], m[6], m[7], m[8], rpy_deg, SS_ATAN2);
+    (void)item_euler(m[0], m[1], m[3], m[4], m[6], m[7], m[8], rpy_deg, SS_ATAN2_3);
 }
 
 void ss_quaternion_from_matrix(const ss_real m[9], ss_real q[4]) {

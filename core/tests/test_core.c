@@ -1314,6 +1314,37 @@ static void test_atan2(void) {
         check_worst(label, &w[k], 1e-15);
         printf("info [%s] ss_atan2 %-38s max error %.3g rad\n", BUILD_NAME, what[k], w[k].max);
     }
+    { /* three at once with one shared division (ss_atan2_3, what the pipeline uses) */
+        worst w3[3];
+        static const char *const what3[3] = {"uniform in [-1, 1]^2", "magnitudes 2^-400..2^400", "zeros, tiny, one of each"};
+        for (k = 0; k < 3; ++k) worst_init(&w3[k]);
+        for (i = 0; i < 3000000; ++i) {
+            const int kind = (int)(i % 3);
+            double y[3], x[3], r[3];
+            int j;
+            for (j = 0; j < 3; ++j) {
+                if (kind == 0) y[j] = uniform(-1, 1), x[j] = uniform(-1, 1);
+                if (kind == 1) y[j] = random_sign() * ldexp(uniform(0.5, 1), (int)uniform(-400, 401)),
+                               x[j] = random_sign() * ldexp(uniform(0.5, 1), (int)uniform(-400, 401));
+                if (kind == 2) {
+                    const int pick = (int)(next_u64() % 4);
+                    y[j] = pick == 0 ? 0.0 : pick == 1 ? 1e-320 : uniform(-1, 1);
+                    x[j] = pick == 0 ? (next_u64() & 1 ? -0.0 : 0.0) : uniform(-1, 1);
+                }
+            }
+            ss_atan2_3(y, x, r);
+            for (j = 0; j < 3; ++j) {
+                const double want = atan2(y[j], x[j]), err = fabs(r[j] - want);
+                worst_add(&w3[kind], r[j] == want ? 0.0 : err, (int)i, j);
+            }
+        }
+        for (k = 0; k < 3; ++k) {
+            char label[128];
+            snprintf(label, sizeof label, "ss_atan2_3 vs libm atan2, %s (radians)", what3[k]);
+            check_worst(label, &w3[k], 1e-15);
+            printf("info [%s] ss_atan2_3 %-36s max error %.3g rad\n", BUILD_NAME, what3[k], w3[k].max);
+        }
+    }
 }
 
 /* sin and cos of deg, nearly exact: reduce exactly in degrees, then long double. */
