@@ -21,17 +21,26 @@
 
 #include "snakesense/ss_shape.h"
 
-/* Items (sensors or joints) per block: bounds the stack (about 60 ss_real per item). */
+/* Items (sensors or joints) per block: bounds the stack, about 60 ss_real per item (measured with
+ * -fstack-usage: 1.1 KB for the float build on a Cortex-M4F, where the code before the pipeline
+ * took 0.35 KB; 12 KB for the double build, plus 9 KB of staging in ss_pipeline_run). */
 #ifndef SS_PIPELINE_BLOCK
 #ifdef SS_USE_FLOAT
-#define SS_PIPELINE_BLOCK 8
+#define SS_PIPELINE_BLOCK 4
 #else
 #define SS_PIPELINE_BLOCK 32
 #endif
 #endif
 
-/* The vector loops run over multiples of this many items (the widest vector: AVX-512, 8 doubles). */
+/* The vector loops run over multiples of this many items (the widest vector: AVX-512, 8 doubles);
+ * the float build is for microcontrollers without vector units: no padding there. */
+#ifndef SS_PIPELINE_LANES
+#ifdef SS_USE_FLOAT
+#define SS_PIPELINE_LANES 1
+#else
 #define SS_PIPELINE_LANES 8
+#endif
+#endif
 #if SS_PIPELINE_BLOCK % SS_PIPELINE_LANES != 0
 #error "SS_PIPELINE_BLOCK must be a multiple of SS_PIPELINE_LANES"
 #endif
