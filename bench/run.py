@@ -46,8 +46,10 @@ RESULTS = REPO / "bench" / "results"
 BUILD = REPO / "build" / "bench"
 MODULES = (4, 10, 20, 50)
 # The package build's flags for the core (CMake Release + interprocedural optimisation, PIC, and
-# core/CMakeLists.txt's -fno-math-errno, without which the pipeline's loops do not vectorise).
-C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG", "-flto=auto", "-fno-fat-lto-objects", "-fPIC", "-fno-math-errno"]
+# core/CMakeLists.txt's -fno-math-errno -fno-trapping-math, without which the pipeline's loops
+# do not vectorise).
+C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG", "-flto=auto", "-fno-fat-lto-objects", "-fPIC", "-fno-math-errno",
+           "-fno-trapping-math"]
 
 
 def bench_robot(n: int) -> Robot:

@@ -15,9 +15,12 @@ function(ss_add_core target)
                                              POSITION_INDEPENDENT_CODE ON)
   if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
-    # sqrt without errno (the core never reads errno): the pipeline's loops vectorise only so
-    # (core/src/ss_pipeline.h). Results are unchanged; other compilers get scalar loops.
-    target_compile_options(${target} PRIVATE -fno-math-errno)
+    # sqrt without errno, and no floating-point traps assumed (the core reads neither errno nor
+    # the exception flags): only so do the pipeline's loops vectorise, with AVX2 too, where GCC
+    # cannot mask the kernels' selects as it can with AVX-512 (core/src/ss_pipeline.h).
+    # Results are unchanged (core/tests checks the variants bit for bit); other compilers get
+    # scalar loops.
+    target_compile_options(${target} PRIVATE -fno-math-errno -fno-trapping-math)
   endif()
   find_library(SS_LIBM m)
   if(SS_LIBM)

@@ -16,6 +16,13 @@
 #include "ss_items.h"
 #include "ss_math.h"
 
+/* Block arrays aligned to the widest vector's size. */
+#if defined(__GNUC__) || defined(__clang__)
+#define SS_ALIGNED __attribute__((aligned(64)))
+#else
+#define SS_ALIGNED
+#endif
+
 /* for (k = 0; k < lanes; ++k) in whole vectors, c the chunk: the inner loop's constant trip count
  * spares the vectoriser its remainder loops (code size, branches). */
 #define SS_CHUNKS(c, k, lanes)                                                                   \
@@ -75,7 +82,9 @@ SS_ITEM void item_place(const ss_shape *out, size_t body, const ss_real m[9], co
 #endif
 
 SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
-    enum { K = SS_PIPELINE_BLOCK, RS = SS_PIPELINE_BLOCK + 1 };
+    /* R's items start one vector in (RO), so that stage 1's stores are aligned; the item before the
+     * block sits just before them. */
+    enum { K = SS_PIPELINE_BLOCK, RO = SS_PIPELINE_LANES, RS = SS_PIPELINE_BLOCK + SS_PIPELINE_LANES };
     const size_t n = (size_t)robot->modules, sensors = n + 1;
     const int joints_in = kind == SS_PIPELINE_JOINTS;
     const size_t per_frame = joints_in ? n : sensors;
@@ -88,11 +97,11 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     const size_t width = joints_in ? 2 : kind == SS_PIPELINE_EULER ? 3 : kind == SS_PIPELINE_QUATERNION ? 4 : 9;
     const size_t stride = RS;
     ss_real tail[9 * SS_PIPELINE_LANES];
-    ss_real R[9 * RS];     /* world_from_platform per item, column 1 + k; column 0 is the item before the block */
-    ss_real J[9][K];       /* each item's joint rotation (the nearest U-joint), row-major entries */
-    ss_real ang[3][K];     /* theta_x, theta_y, twist of each item's joint, degrees */
-    ss_real E[7][2 * K];   /* entries 0, 1, 3, 4, 6, 7, 8 of each placed body's p0_from_body */
-    ss_real rpy[3][2 * K]; /* its Euler angles */
+    SS_ALIGNED ss_real R[9 * RS];     /* world_from_platform per item, column RO + k (RO - 1: the item before) */
+    SS_ALIGNED ss_real J[9][K];       /* each item's joint rotation (the nearest U-joint), row-major entries */
+    SS_ALIGNED ss_real ang[3][K];     /* theta_x, theta_y, twist of each item's joint, degrees */
+    SS_ALIGNED ss_real E[7][2 * K];   /* entries 0, 1, 3, 4, 6, 7, 8 of each placed body's p0_from_body */
+    SS_ALIGNED ss_real rpy[3][2 * K]; /* its Euler angles */
     size_t k, frame, index, bodies = 0, first_body = 0;
     ss_flag special = 0;
 
@@ -114,17 +123,17 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     if (!joints_in) {
         const ss_real lo = SS_C(1.0) - (ss_real)SS_QUATERNION_NORM_TOLERANCE;
         const ss_real hi = SS_C(1.0) + (ss_real)SS_QUATERNION_NORM_TOLERANCE;
-        for (k = 0; k < 9; ++k) R[k * RS] = carry->world_from_prev[k];
+        for (k = 0; k < 9; ++k) R[k * RS + RO - 1] = carry->world_from_prev[k];
         switch (kind) {
         case SS_PIPELINE_EULER: /* NaN and inf are among the sincos kernel's special cases */
-            SS_INPUT_CHUNKS(c, src, 3, k) special |= item_matrix_from_euler(src + 3 * (k - c), R + 1 + k, RS, SS_SINCOS_DEG_KERNEL);
+            SS_INPUT_CHUNKS(c, src, 3, k) special |= item_matrix_from_euler(src + 3 * (k - c), R + RO + k, RS, SS_SINCOS_DEG_KERNEL);
             break;
         case SS_PIPELINE_QUATERNION:
             SS_INPUT_CHUNKS(c, src, 4, k) {
                 const ss_real *q = src + 4 * (k - c);
                 const ss_real n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
                 special |= (ss_flag)(!(n2 >= lo * lo) | !(n2 <= hi * hi)); /* NaN fails too */
-                item_matrix_from_quaternion(q, R + 1 + k, RS);
+                item_matrix_from_quaternion(q, R + RO + k, RS);
             }
             break;
         default:
@@ -133,7 +142,7 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
                 int e;
                 for (e = 0; e < 9; ++e) {
                     special |= (ss_flag)!SS_FINITE(m[e]);
-                    SS_AT(R + 1 + k, e) = m[e];
+                    SS_AT(R + RO + k, e) = m[e];
                 }
             }
             break;
@@ -143,27 +152,27 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             const size_t bad = ss_pipeline_first_bad(kind, in, count, &st);
             if (bad < count) return bad; /* nothing written yet */
             if (kind == SS_PIPELINE_EULER) /* huge angles */
-                for (k = 0; k < count; ++k) (void)item_matrix_from_euler(in + 3 * k, R + 1 + k, RS, SS_SINCOS_DEG);
+                for (k = 0; k < count; ++k) (void)item_matrix_from_euler(in + 3 * k, R + RO + k, RS, SS_SINCOS_DEG);
         }
         index = first_item % sensors;
         for (k = 0; k < count; ++k) { /* sensor mountings: world_from_platform = world_from_sensor * platform_from_sensor^T */
             if (robot->mounted[index]) {
                 ss_real ws[9], m[9];
                 int e;
-                for (e = 0; e < 9; ++e) ws[e] = SS_AT(R + 1 + k, e);
+                for (e = 0; e < 9; ++e) ws[e] = SS_AT(R + RO + k, e);
                 ss_matrix_multiply_transposed(ws, robot->platform_from_sensor[index], m);
-                for (e = 0; e < 9; ++e) SS_AT(R + 1 + k, e) = m[e];
+                for (e = 0; e < 9; ++e) SS_AT(R + RO + k, e) = m[e];
             }
             if (++index == sensors) index = 0;
         }
-        for (k = 0; k < 9; ++k) carry->world_from_prev[k] = R[k * RS + count];
+        for (k = 0; k < 9; ++k) carry->world_from_prev[k] = R[k * RS + RO - 1 + count];
 
         /* ---- 2. relative rotations and their nearest U-joints (an item starting a frame gets a throwaway one) ---- */
         special = 0;
         SS_CHUNKS(c, k, lanes) {
             ss_real e[5], a[3], cs[4], m[9];
             int i;
-            item_joint_entries(order, R + k, R + 1 + k, stride, e);
+            item_joint_entries(order, R + RO - 1 + k, R + RO + k, stride, e);
             special |= item_joint(e, a, cs, SS_ATAN2_KERNEL3);
             for (i = 0; i < 3; ++i) ang[i][k] = a[i];
             item_joint_matrix(order, cs, m);
@@ -173,7 +182,7 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
             for (k = 0; k < count; ++k) {
                 ss_real e[5], a[3], cs[4];
                 int i;
-                item_joint_entries(order, R + k, R + 1 + k, stride, e);
+                item_joint_entries(order, R + RO - 1 + k, R + RO + k, stride, e);
                 (void)item_joint(e, a, cs, SS_ATAN2_3);
                 for (i = 0; i < 3; ++i) ang[i][k] = a[i];
             }
