@@ -174,13 +174,11 @@ static const double COS_C[6] = {-1.13585365213876817300e-11, 2.08757008419747316
 SS_KERNEL void ss_sincos_deg_kernel(double deg, double *s, double *c) {
     /* The quadrant k = trunc(deg / 90 + copysign(0.5, deg)), the rounding of the first version
      * of this kernel (so that results are those of before, bit for bit), in doubles only: the
-     * 1.5 * 2^52 trick rounds to an integer, a select makes it trunc, and the last mantissa
-     * bits of k + 1.5 * 2^52 hold k in two's complement (k mod 4 included). No conversion to
-     * an integer type, whose overflow would be undefined for the huge angles this kernel is
-     * not meant for (the caller redoes those), and whose 32-bit lanes would halve AVX-512's. */
-    const double big = 0x1.8p52, t = deg * (1.0 / 90.0) + copysign(0.5, deg);
-    const double nearest = (t + big) - big;
-    const double k = nearest - (fabs(nearest) > fabs(t) ? copysign(1.0, t) : 0.0); /* x - 0 is x, -0 too */
+     * last mantissa bits of k + 1.5 * 2^52 hold k in two's complement (k mod 4 included). No
+     * conversion to an integer type, whose overflow would be undefined for the huge angles this
+     * kernel is not meant for (the caller redoes those), and whose 32-bit lanes would halve
+     * AVX-512's. trunc is one instruction with SSE4.1 and later (the AVX2 and AVX-512 variants). */
+    const double big = 0x1.8p52, k = trunc(deg * (1.0 / 90.0) + copysign(0.5, deg));
     const double shifted = k + big;
     const double r = deg - 90.0 * k; /* exact, |r| <= 45 (+ rounding) */
     const double x = r * SS_RAD_FROM_DEG, z = x * x;
