@@ -47,9 +47,9 @@ BUILD = REPO / "build" / "bench"
 MODULES = (4, 10, 20, 50)
 # The package build's flags for the core (CMake Release + interprocedural optimisation, PIC, and
 # core/CMakeLists.txt's -fno-math-errno -fno-trapping-math, without which the pipeline's loops
-# do not vectorise).
+# do not vectorise, and -ffp-contract=off).
 C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG", "-flto=auto", "-fno-fat-lto-objects", "-fPIC", "-fno-math-errno",
-           "-fno-trapping-math"]
+           "-fno-trapping-math", "-ffp-contract=off"]
 
 
 def bench_robot(n: int) -> Robot:

@@ -21,6 +21,9 @@ function(ss_add_core target)
     # Results are unchanged (core/tests checks the variants bit for bit); other compilers get
     # scalar loops.
     target_compile_options(${target} PRIVATE -fno-math-errno -fno-trapping-math)
+    # No fused multiply-adds: the variants and the per-step functions round alike, whatever
+    # -march or -std a build adds (GCC contracts in GNU C mode, Clang by default).
+    target_compile_options(${target} PRIVATE -ffp-contract=off)
   endif()
   find_library(SS_LIBM m)
   if(SS_LIBM)

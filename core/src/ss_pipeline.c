@@ -1,4 +1,11 @@
 /* The shape pipeline over blocks, its compiled variants and the run-time choice among them (ss_pipeline.h). */
+
+/* No fused multiply-adds anywhere in this file (the kernels inlined from headers included): every
+ * variant rounds alike. GCC in ISO C mode does not contract; Clang does unless told, and its
+ * AVX-512 target includes FMA. core/CMakeLists.txt also passes -ffp-contract=off. */
+#if defined(__clang__)
+#pragma clang fp contract(off)
+#endif
 #include "ss_pipeline.h"
 
 #include "ss_math.h"
@@ -12,6 +19,7 @@
 #undef SS_BLOCK_TARGET
 
 #if SS_PIPELINE_X86
+#define SS_BLOCK_VECTOR_CHAIN
 #define SS_BLOCK_NAME ss_pipeline_block_avx2
 #define SS_BLOCK_TARGET __attribute__((target("avx2")))
 #include "ss_pipeline_impl.h"

@@ -30,33 +30,60 @@
         for (k = c; k < c + SS_PIPELINE_LANES; ++k)
 
 /*
- * next = lo * J(k) (ss_matrix_multiply) without the product with J's structural zero (entry 3 for
- * "yx", 1 for "xy"): the same sums but for the sign of an exact zero, which no output tells apart
+ * The kinematic chain's state, the pose of the last placed body, and its steps. Two versions
+ * with the same arithmetic, operation for operation: rows of scalars (portable), and columns of
+ * 4-lane vectors (GCC/Clang vector extensions, for the x86 variants): next = lo * J is then 15
+ * vector operations instead of 39 scalar ones, and the chain is the one serial stage.
+ *
+ * A module's product skips J's structural zero (entry 3 for "yx", 1 for "xy"): the same sums as
+ * ss_matrix_multiply but for the sign of an exact zero, which no output tells apart
  * (core/tests/test_pipeline.c compares with the per-step functions).
  */
-SS_ITEM void item_chain_yx(const ss_real lo[9], ss_real J[9][SS_PIPELINE_BLOCK], size_t k, ss_real next[9]) {
-    int i;
-    for (i = 0; i < 3; ++i) {
-        const ss_real a0 = lo[3 * i], a1 = lo[3 * i + 1], a2 = lo[3 * i + 2];
-        next[3 * i] = a0 * J[0][k] + a2 * J[6][k];
-        next[3 * i + 1] = a0 * J[1][k] + a1 * J[4][k] + a2 * J[7][k];
-        next[3 * i + 2] = a0 * J[2][k] + a1 * J[5][k] + a2 * J[8][k];
-    }
+typedef struct {
+    ss_real lo[9], p[3];
+} chain_s;
+
+SS_ITEM void chain_s_load(chain_s *c, const ss_pipeline_carry *carry) {
+    int e;
+    for (e = 0; e < 9; ++e) c->lo[e] = carry->p0_from_body[e];
+    for (e = 0; e < 3; ++e) c->p[e] = carry->xyz_mm[e];
 }
 
-SS_ITEM void item_chain_xy(const ss_real lo[9], ss_real J[9][SS_PIPELINE_BLOCK], size_t k, ss_real next[9]) {
+SS_ITEM void chain_s_save(const chain_s *c, ss_pipeline_carry *carry) {
+    int e;
+    for (e = 0; e < 9; ++e) carry->p0_from_body[e] = c->lo[e];
+    for (e = 0; e < 3; ++e) carry->xyz_mm[e] = c->p[e];
+}
+
+SS_ITEM void chain_s_reset(chain_s *c) { /* a frame starts: P0 at the origin */
+    int e;
+    for (e = 0; e < 9; ++e) c->lo[e] = e % 4 == 0 ? SS_C(1.0) : SS_C(0.0);
+    c->p[0] = c->p[1] = c->p[2] = SS_C(0.0);
+}
+
+/* Module: Trans_z(d1) Rot(J(k)) Trans_z(d2). */
+SS_ITEM void chain_s_module(chain_s *c, ss_joint_order order, ss_real J[9][SS_PIPELINE_BLOCK], size_t k, ss_real d1,
+                            ss_real d2) {
+    ss_real next[9];
     int i;
     for (i = 0; i < 3; ++i) {
-        const ss_real a0 = lo[3 * i], a1 = lo[3 * i + 1], a2 = lo[3 * i + 2];
-        next[3 * i] = a0 * J[0][k] + a1 * J[3][k] + a2 * J[6][k];
-        next[3 * i + 1] = a1 * J[4][k] + a2 * J[7][k];
+        const ss_real a0 = c->lo[3 * i], a1 = c->lo[3 * i + 1], a2 = c->lo[3 * i + 2];
+        if (order == SS_JOINT_ORDER_YX) {
+            next[3 * i] = a0 * J[0][k] + a2 * J[6][k];
+            next[3 * i + 1] = a0 * J[1][k] + a1 * J[4][k] + a2 * J[7][k];
+        } else {
+            next[3 * i] = a0 * J[0][k] + a1 * J[3][k] + a2 * J[6][k];
+            next[3 * i + 1] = a1 * J[4][k] + a2 * J[7][k];
+        }
         next[3 * i + 2] = a0 * J[2][k] + a1 * J[5][k] + a2 * J[8][k];
     }
+    for (i = 0; i < 3; ++i) c->p[i] += d1 * c->lo[3 * i + 2] + d2 * next[3 * i + 2];
+    for (i = 0; i < 9; ++i) c->lo[i] = next[i];
 }
 
 /* A placed body: position and matrix to out (where wanted), the entries its Euler angles need to E. */
-SS_ITEM void item_place(const ss_shape *out, size_t body, const ss_real m[9], const ss_real p[3],
-                        ss_real E[7][2 * SS_PIPELINE_BLOCK], size_t slot) {
+SS_ITEM void place(const ss_shape *out, size_t body, const ss_real m[9], const ss_real p[3],
+                   ss_real E[7][2 * SS_PIPELINE_BLOCK], size_t slot) {
     if (out->xyz_mm != NULL) {
         out->xyz_mm[3 * body] = p[0];
         out->xyz_mm[3 * body + 1] = p[1];
@@ -75,11 +102,114 @@ SS_ITEM void item_place(const ss_shape *out, size_t body, const ss_real m[9], co
     E[6][slot] = m[8];
 }
 
+SS_ITEM void chain_s_place(const chain_s *c, const ss_shape *out, size_t body, ss_real E[7][2 * SS_PIPELINE_BLOCK],
+                           size_t slot) {
+    place(out, body, c->lo, c->p, E, slot);
+}
+
+/* G: the tool transform on top of Pn (Eq. 9), placed as body `body`; the chain ends its frame here. */
+SS_ITEM void chain_s_tool(chain_s *c, const ss_robot *robot, const ss_shape *out, size_t body,
+                          ss_real E[7][2 * SS_PIPELINE_BLOCK], size_t slot) {
+    const ss_real *t = robot->tool_xyz_mm;
+    ss_real g[9];
+    int i;
+    for (i = 0; i < 3; ++i) c->p[i] += c->lo[3 * i] * t[0] + c->lo[3 * i + 1] * t[1] + c->lo[3 * i + 2] * t[2];
+    item_multiply(c->lo, robot->pn_from_g, g);
+    place(out, body, g, c->p, E, slot);
+}
+
+#if SS_PIPELINE_X86
+typedef double ss_v4 __attribute__((vector_size(32))); /* a column (row 0, 1, 2, unused) */
+typedef struct {
+    ss_v4 col[3], p;
+} chain_v;
+
+#define SS_CHAIN_V static inline __attribute__((always_inline, target("avx2")))
+
+SS_CHAIN_V void chain_v_load(chain_v *c, const ss_pipeline_carry *carry) {
+    const ss_real *m = carry->p0_from_body, *p = carry->xyz_mm;
+    int j;
+    for (j = 0; j < 3; ++j) c->col[j] = (ss_v4){m[j], m[3 + j], m[6 + j], 0.0};
+    c->p = (ss_v4){p[0], p[1], p[2], 0.0};
+}
+
+SS_CHAIN_V void chain_v_save(const chain_v *c, ss_pipeline_carry *carry) {
+    int i, j;
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) carry->p0_from_body[3 * i + j] = c->col[j][i];
+        carry->xyz_mm[i] = c->p[i];
+    }
+}
+
+SS_CHAIN_V void chain_v_reset(chain_v *c) {
+    c->col[0] = (ss_v4){1.0, 0.0, 0.0, 0.0};
+    c->col[1] = (ss_v4){0.0, 1.0, 0.0, 0.0};
+    c->col[2] = (ss_v4){0.0, 0.0, 1.0, 0.0};
+    c->p = (ss_v4){0.0, 0.0, 0.0, 0.0};
+}
+
+SS_CHAIN_V ss_v4 chain_v_splat(ss_real x) { return (ss_v4){x, x, x, x}; }
+
+/* As chain_s_module: column j of lo * J is col0 J0j + col1 J1j + col2 J2j, summed in that order. */
+SS_CHAIN_V void chain_v_module(chain_v *c, ss_joint_order order, ss_real J[9][SS_PIPELINE_BLOCK], size_t k,
+                               ss_real d1, ss_real d2) {
+    const ss_v4 c0 = c->col[0], c1 = c->col[1], c2 = c->col[2];
+    ss_v4 n0, n1;
+    const ss_v4 n2 = c0 * chain_v_splat(J[2][k]) + c1 * chain_v_splat(J[5][k]) + c2 * chain_v_splat(J[8][k]);
+    if (order == SS_JOINT_ORDER_YX) {
+        n0 = c0 * chain_v_splat(J[0][k]) + c2 * chain_v_splat(J[6][k]);
+        n1 = c0 * chain_v_splat(J[1][k]) + c1 * chain_v_splat(J[4][k]) + c2 * chain_v_splat(J[7][k]);
+    } else {
+        n0 = c0 * chain_v_splat(J[0][k]) + c1 * chain_v_splat(J[3][k]) + c2 * chain_v_splat(J[6][k]);
+        n1 = c1 * chain_v_splat(J[4][k]) + c2 * chain_v_splat(J[7][k]);
+    }
+    c->p = c->p + (chain_v_splat(d1) * c2 + chain_v_splat(d2) * n2);
+    c->col[0] = n0;
+    c->col[1] = n1;
+    c->col[2] = n2;
+}
+
+SS_CHAIN_V void chain_v_place_columns(const ss_v4 col[3], ss_v4 p, const ss_shape *out, size_t body,
+                                      ss_real E[7][2 * SS_PIPELINE_BLOCK], size_t slot) {
+    ss_real m[9], q[3];
+    int i, j;
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) m[3 * i + j] = col[j][i];
+        q[i] = p[i];
+    }
+    place(out, body, m, q, E, slot);
+}
+
+SS_CHAIN_V void chain_v_place(const chain_v *c, const ss_shape *out, size_t body, ss_real E[7][2 * SS_PIPELINE_BLOCK],
+                              size_t slot) {
+    chain_v_place_columns(c->col, c->p, out, body, E, slot);
+}
+
+SS_CHAIN_V void chain_v_tool(chain_v *c, const ss_robot *robot, const ss_shape *out, size_t body,
+                             ss_real E[7][2 * SS_PIPELINE_BLOCK], size_t slot) {
+    const ss_real *t = robot->tool_xyz_mm, *g = robot->pn_from_g;
+    const ss_v4 c0 = c->col[0], c1 = c->col[1], c2 = c->col[2];
+    ss_v4 gc[3];
+    int j;
+    c->p = c->p + (c0 * chain_v_splat(t[0]) + c1 * chain_v_splat(t[1]) + c2 * chain_v_splat(t[2]));
+    for (j = 0; j < 3; ++j) gc[j] = c0 * chain_v_splat(g[j]) + c1 * chain_v_splat(g[3 + j]) + c2 * chain_v_splat(g[6 + j]);
+    chain_v_place_columns(gc, c->p, out, body, E, slot);
+}
+#endif
+
 #endif /* SS_PIPELINE_ITEMS_DEFINED */
 
-#if defined(__clang__)
-#pragma clang fp contract(off) /* no fused multiply-adds: every variant rounds alike */
+/* The chain's version: vector columns where the variant says so (SS_BLOCK_VECTOR_CHAIN), else rows. */
+#undef SS_CHAIN
+#if SS_PIPELINE_X86 && defined(SS_BLOCK_VECTOR_CHAIN)
+#define SS_CHAIN(step) SS_CHAIN_(chain_v_, step)
+#else
+#define SS_CHAIN(step) SS_CHAIN_(chain_s_, step)
 #endif
+#define SS_CHAIN_(prefix, step) SS_CHAIN__(prefix, step)
+#define SS_CHAIN__(prefix, step) prefix##step
+#define chain_s_state chain_s
+#define chain_v_state chain_v
 
 SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     /* R's items start one vector in (RO), so that stage 1's stores are aligned; the item before the
@@ -222,49 +352,29 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     frame = first_item / per_frame;
     index = first_item % per_frame;
     {
-        ss_real lo[9], p[3];
-        int e;
-        for (e = 0; e < 9; ++e) lo[e] = carry->p0_from_body[e];
-        for (e = 0; e < 3; ++e) p[e] = carry->xyz_mm[e];
+        SS_CHAIN(state) ch;
+        SS_CHAIN(load)(&ch, carry);
         for (k = 0; k < count; ++k) {
-            if (index == 0) { /* a frame starts: P0 at the origin */
-                for (e = 0; e < 9; ++e) lo[e] = e % 4 == 0 ? SS_C(1.0) : SS_C(0.0);
-                p[0] = p[1] = p[2] = SS_C(0.0);
-            }
-            if (joints_in || index > 0) { /* module j: Trans_z(d1) Rot(joint) Trans_z(d2) */
+            if (index == 0) SS_CHAIN(reset)(&ch);
+            if (joints_in || index > 0) { /* module j */
                 const size_t j = joints_in ? index : index - 1, at = frame * n + j - carry->joint_base;
                 const size_t body = frame * sensors + j - carry->body_base;
-                const ss_real d1 = robot->d1_mm[j], d2 = robot->d2_mm[j];
-                ss_real next[9];
                 if (!joints_in || out->joint_deg != in - 2 * first_item) {
                     out->joint_deg[2 * at] = ang[0][k];
                     out->joint_deg[2 * at + 1] = ang[1][k];
                 }
                 if (out->twist_deg != NULL) out->twist_deg[at] = ang[2][k];
-                if (order == SS_JOINT_ORDER_YX) item_chain_yx(lo, J, k, next);
-                else item_chain_xy(lo, J, k, next);
-                p[0] += d1 * lo[2] + d2 * next[2];
-                p[1] += d1 * lo[5] + d2 * next[5];
-                p[2] += d1 * lo[8] + d2 * next[8];
-                for (e = 0; e < 9; ++e) lo[e] = next[e];
+                SS_CHAIN(module)(&ch, order, J, k, robot->d1_mm[j], robot->d2_mm[j]);
                 if (bodies == 0) first_body = body;
-                item_place(out, body, lo, p, E, bodies++);
-                if (j + 1 == n) { /* G: the tool transform on top of Pn (Eq. 9) */
-                    const ss_real *t = robot->tool_xyz_mm;
-                    p[0] += lo[0] * t[0] + lo[1] * t[1] + lo[2] * t[2];
-                    p[1] += lo[3] * t[0] + lo[4] * t[1] + lo[5] * t[2];
-                    p[2] += lo[6] * t[0] + lo[7] * t[1] + lo[8] * t[2];
-                    item_multiply(lo, robot->pn_from_g, next);
-                    item_place(out, body + 1, next, p, E, bodies++);
-                }
+                SS_CHAIN(place)(&ch, out, body, E, bodies++);
+                if (j + 1 == n) SS_CHAIN(tool)(&ch, robot, out, body + 1, E, bodies++);
             }
             if (++index == per_frame) {
                 index = 0;
                 ++frame;
             }
         }
-        for (e = 0; e < 9; ++e) carry->p0_from_body[e] = lo[e];
-        for (e = 0; e < 3; ++e) carry->xyz_mm[e] = p[e];
+        SS_CHAIN(save)(&ch, carry);
     }
 
     /* ---- 4. Euler angles of the bodies placed in this block (they are consecutive in out) ---- */
