@@ -12,19 +12,24 @@
 
 #include <stdint.h>
 
+/* Portable: SSE2 on x86-64 and NEON on AArch64 hold 2 doubles; the float build pads nothing. */
 #define SS_BLOCK_NAME ss_pipeline_block_portable
 #define SS_BLOCK_TARGET
+#define SS_BLOCK_LANES (SS_PIPELINE_LANES < 2 ? SS_PIPELINE_LANES : 2)
 #include "ss_pipeline_impl.h"
 #undef SS_BLOCK_NAME
 #undef SS_BLOCK_TARGET
+#undef SS_BLOCK_LANES
 
 #if SS_PIPELINE_X86
 #define SS_BLOCK_VECTOR_CHAIN
 #define SS_BLOCK_NAME ss_pipeline_block_avx2
 #define SS_BLOCK_TARGET __attribute__((target("avx2")))
+#define SS_BLOCK_LANES 4
 #include "ss_pipeline_impl.h"
 #undef SS_BLOCK_NAME
 #undef SS_BLOCK_TARGET
+#undef SS_BLOCK_LANES
 
 #define SS_BLOCK_NAME ss_pipeline_block_avx512
 #if defined(__clang__)
@@ -32,9 +37,11 @@
 #else
 #define SS_BLOCK_TARGET __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,prefer-vector-width=512")))
 #endif
+#define SS_BLOCK_LANES 8
 #include "ss_pipeline_impl.h"
 #undef SS_BLOCK_NAME
 #undef SS_BLOCK_TARGET
+#undef SS_BLOCK_LANES
 
 #include <immintrin.h>
 

@@ -1,7 +1,8 @@
 /*
  * Private: the stages of one pipeline block (see ss_pipeline.h). ss_pipeline.c includes this
- * file once per compiled variant, with SS_BLOCK_NAME (the function's name) and
- * SS_BLOCK_TARGET (its target attribute, or nothing) defined.
+ * file once per compiled variant, with SS_BLOCK_NAME (the function's name), SS_BLOCK_TARGET
+ * (its target attribute, or nothing) and SS_BLOCK_LANES (its vectors' width in items, a
+ * divisor of SS_PIPELINE_LANES) defined.
  *
  * Arrays are per block, structure of arrays, so that each stage's loop over items vectorises.
  * The per-item arithmetic is ss_items.h's, which the public per-step functions use too; the
@@ -26,8 +27,8 @@
 /* for (k = 0; k < lanes; ++k) in whole vectors, c the chunk: the inner loop's constant trip count
  * spares the vectoriser its remainder loops (code size, branches). */
 #define SS_CHUNKS(c, k, lanes)                                                                   \
-    for (size_t c = 0; c < (lanes); c += SS_PIPELINE_LANES)                                      \
-        for (k = c; k < c + SS_PIPELINE_LANES; ++k)
+    for (size_t c = 0; c < (lanes); c += SS_BLOCK_LANES)                                      \
+        for (k = c; k < c + SS_BLOCK_LANES; ++k)
 
 /*
  * The kinematic chain's state, the pose of the last placed body, and its steps. Two versions
@@ -214,19 +215,19 @@ SS_CHAIN_V void chain_v_tool(chain_v *c, const ss_robot *robot, const ss_shape *
 SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     /* R's items start one vector in (RO), so that stage 1's stores are aligned; the item before the
      * block sits just before them. */
-    enum { K = SS_PIPELINE_BLOCK, RO = SS_PIPELINE_LANES, RS = SS_PIPELINE_BLOCK + SS_PIPELINE_LANES };
+    enum { K = SS_PIPELINE_BLOCK, RO = SS_BLOCK_LANES, RS = SS_PIPELINE_BLOCK + SS_BLOCK_LANES };
     const size_t n = (size_t)robot->modules, sensors = n + 1;
     const int joints_in = kind == SS_PIPELINE_JOINTS;
     const size_t per_frame = joints_in ? n : sensors;
     const ss_joint_order order = robot->joint_order;
-    /* The vector loops run over whole vectors (chunks of SS_PIPELINE_LANES items), reading the
+    /* The vector loops run over whole vectors (chunks of SS_BLOCK_LANES items), reading the
      * input in place but for the last, partial chunk: that comes from `tail`, padded with
      * harmless items (zero angles, identity rotations). */
-    const size_t lanes = (count + SS_PIPELINE_LANES - 1) / SS_PIPELINE_LANES * SS_PIPELINE_LANES;
-    const size_t whole = count / SS_PIPELINE_LANES * SS_PIPELINE_LANES;
+    const size_t lanes = (count + SS_BLOCK_LANES - 1) / SS_BLOCK_LANES * SS_BLOCK_LANES;
+    const size_t whole = count / SS_BLOCK_LANES * SS_BLOCK_LANES;
     const size_t width = joints_in ? 2 : kind == SS_PIPELINE_EULER ? 3 : kind == SS_PIPELINE_QUATERNION ? 4 : 9;
     const size_t stride = RS;
-    ss_real tail[9 * SS_PIPELINE_LANES];
+    ss_real tail[9 * SS_BLOCK_LANES];
     SS_ALIGNED ss_real R[9 * RS];     /* world_from_platform per item, column RO + k (RO - 1: the item before) */
     SS_ALIGNED ss_real J[9][K];       /* each item's joint rotation (the nearest U-joint), row-major entries */
     SS_ALIGNED ss_real ang[3][K];     /* theta_x, theta_y, twist of each item's joint, degrees */
@@ -239,15 +240,15 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
         static const ss_real pad[4][9] = {{0, 0, 0}, {1, 0, 0, 0}, {1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0}};
         size_t e;
         for (k = 0; k < width * (count - whole); ++k) tail[k] = in[width * whole + k];
-        for (k = count - whole; k < SS_PIPELINE_LANES; ++k)
+        for (k = count - whole; k < SS_BLOCK_LANES; ++k)
             for (e = 0; e < width; ++e) tail[width * k + e] = pad[kind][e];
     }
 /* for each chunk c of the input, src its first item's w values (a constant), k over its items;
  * the input of item k is src + w * (k - c). */
 #define SS_INPUT_CHUNKS(c, src, w, k)                                                               \
-    for (size_t c = 0; c < lanes; c += SS_PIPELINE_LANES)                                         \
+    for (size_t c = 0; c < lanes; c += SS_BLOCK_LANES)                                         \
         for (const ss_real *src = c < whole ? in + (w) * c : tail; src != NULL; src = NULL)        \
-            for (k = c; k < c + SS_PIPELINE_LANES; ++k)
+            for (k = c; k < c + SS_BLOCK_LANES; ++k)
 
     /* ---- 1. sensor matrices (or, for forward kinematics, the joints' sines and cosines); checks ---- */
     if (!joints_in) {
@@ -380,7 +381,7 @@ SS_BLOCK_TARGET size_t SS_BLOCK_NAME(SS_PIPELINE_VARIANT_ARGS) {
     /* ---- 4. Euler angles of the bodies placed in this block (they are consecutive in out) ---- */
     if (out->rpy_deg == NULL || bodies == 0) return count;
     {
-        const size_t body_lanes = (bodies + SS_PIPELINE_LANES - 1) / SS_PIPELINE_LANES * SS_PIPELINE_LANES;
+        const size_t body_lanes = (bodies + SS_BLOCK_LANES - 1) / SS_BLOCK_LANES * SS_BLOCK_LANES;
         ss_real *dst = out->rpy_deg + 3 * first_body;
         for (k = bodies; k < body_lanes; ++k) { /* padding: identity */
             E[0][k] = E[3][k] = E[6][k] = SS_C(1.0);
