@@ -17,8 +17,8 @@
 #include "ss_items.h"
 #include "ss_math.h"
 
-/* Block arrays aligned to the widest vector's size. */
-#if defined(__GNUC__) || defined(__clang__)
+/* Block arrays aligned to the widest vector's size (x86 variants; no use on a microcontroller's stack). */
+#if SS_PIPELINE_X86
 #define SS_ALIGNED __attribute__((aligned(64)))
 #else
 #define SS_ALIGNED
