@@ -530,8 +530,10 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for w in workers.values():
             w.close()
+    cpu = (f"Machine: {cpu_model()}, {os.cpu_count()} logical cores; SIMD flags: {' '.join(cpu_flags()) or 'none'}; "
+           f"the core's pipeline runs its {getattr(snakesense._core, 'SIMD', 'portable')} variant here.")
     md = "\n\n".join([frame_table(rows), batch_table(rows, threads_all), targets(rows),
-                       legend(batch_frames, threads_all, repeats, batch_repeats, baseline)])
+                       legend(batch_frames, threads_all, repeats, batch_repeats, baseline), cpu])
     data = {"machine": machine_info(c_cmd), "quick": args.quick,
             "settings": {"modules": list(MODULES), "repeats": repeats, "target_seconds_per_repeat": target_s,
                          "batch_frames": batch_frames, "batch_repeats": batch_repeats, "threads_all": threads_all,
