@@ -46,7 +46,14 @@ class Sensor:
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-_VIEWS = ("buffer", "joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg")  # Shape's numpy views
+def _view(index: int) -> property:
+    """Shape's numpy view number `index` (0: the whole buffer), made on first use and kept."""
+
+    def get(self: "Shape") -> np.ndarray:
+        view = self._views[index]
+        return self._make_view(index) if view is None else view
+
+    return property(get)
 
 
 class Shape:
@@ -62,7 +69,7 @@ class Shape:
     rpy_deg        (T, n+1, 3)     body orientations as ZYX Euler roll, pitch, yaw, degrees
     """
 
-    __slots__ = ("_storage", "buffer", "frames", "modules", "joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg")
+    __slots__ = ("_storage", "_views", "frames", "modules")
 
     def __init__(self, modules: int, frames: int | None = None):
         t = 1 if frames is None else int(frames)
@@ -71,24 +78,30 @@ class Shape:
         self.modules = modules
         self.frames = frames
         self._storage = _core.ShapeBuffer(modules, -1 if frames is None else t)
+        # The numpy views are made on first use: one costs about half a 20-module frame in C,
+        # so robot.shape(e) and empty_shape() leave them to their readers.
+        self._views: list[np.ndarray | None] = [None] * 6
 
-    def __getattr__(self, name: str) -> Any:
-        # Only reached for an unset slot: the numpy views are made on first use, all at once,
-        # and are plain attributes from then on. Making them costs more than a whole 20-module
-        # frame in C, so robot.shape(e) and empty_shape() leave it to the first reader.
-        if name not in _VIEWS:
-            raise AttributeError(f"'Shape' object has no attribute '{name}'")
-        n, b = self.modules, self.modules + 1
-        t = 1 if self.frames is None else self.frames
-        lead = () if self.frames is None else (t,)
-        self.buffer = self._storage.array
-        sizes = [2 * n, n, 3 * b, 9 * b, 3 * b]
-        shapes = [(n, 2), (n,), (b, 3), (b, 3, 3), (b, 3)]
-        start = 0
-        for key, size, shape in zip(_VIEWS[1:], sizes, shapes):
-            setattr(self, key, self.buffer[start : start + t * size].reshape(lead + shape))
-            start += t * size
-        return object.__getattribute__(self, name)
+    def _make_view(self, index: int) -> np.ndarray:
+        views = self._views
+        if views[0] is None:
+            views[0] = self._storage.array
+        if index:
+            n, b = self.modules, self.modules + 1
+            t = 1 if self.frames is None else self.frames
+            sizes = [2 * n, n, 3 * b, 9 * b, 3 * b]
+            shapes = [(n, 2), (n,), (b, 3), (b, 3, 3), (b, 3)]
+            start = t * sum(sizes[: index - 1])  # the sections before this one, T frames each
+            lead = () if self.frames is None else (t,)
+            views[index] = views[0][start : start + t * sizes[index - 1]].reshape(lead + shapes[index - 1])
+        return views[index]
+
+    buffer = _view(0)
+    joint_deg = _view(1)
+    twist_deg = _view(2)
+    xyz_mm = _view(3)
+    p0_from_body = _view(4)
+    rpy_deg = _view(5)
 
     # Convenience views of platforms P1..Pn and of G.
     @property
