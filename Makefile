@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 DEPS   := $(VENV)/.deps-installed
 JOBS   ?= 2
 
-.PHONY: demo test test-c test-fuzz test-web test-py web install bench clean
+.PHONY: demo test check-layout test-c test-fuzz test-web test-py web install bench clean
 
 # The virtual environment with the build tools and every runtime and test dependency.
 $(DEPS): pyproject.toml
@@ -15,9 +15,9 @@ $(DEPS): pyproject.toml
 	$(PY) -m pip install -q --no-build-isolation -e ".[test]"
 	touch $@
 
-# The browser viewer (web/, TypeScript + three.js) built by Vite into src/snakesense/static/ (git-ignored).
+# The browser viewer (web/, TypeScript + three.js) built by Vite into src/snakesense/live/static/ (git-ignored).
 WEB_STAMP   := web/node_modules/.package-lock.json
-WEB_BUNDLE  := src/snakesense/static/index.html
+WEB_BUNDLE  := src/snakesense/live/static/index.html
 WEB_SOURCES := $(wildcard web/src/*.ts web/src/*.css) web/index.html web/vite.config.ts web/tsconfig.json
 
 $(WEB_STAMP): web/package.json web/package-lock.json
@@ -51,10 +51,13 @@ test-web: $(WEB_STAMP)
 test-py: install
 	$(PY) -m pytest -q
 
-test: test-c test-fuzz test-web test-py
+check-layout:
+	$(PYTHON) tools/check_layout.py
+
+test: check-layout test-c test-fuzz test-web test-py
 
 bench: install
 	$(PY) bench/run.py
 
 clean:
-	rm -rf build $(VENV) src/snakesense/static web/node_modules
+	rm -rf build $(VENV) src/snakesense/live/static web/node_modules

@@ -85,7 +85,7 @@ def write_robot(path: Path) -> None:
 
 def write_csv(path: Path, robot, seconds: float) -> None:
     """An angles CSV at 100 Hz: the simulated network resampled as the assembler would."""
-    from snakesense.csvio import angles_header, format_csv_rows
+    from snakesense.io.csv import angles_header, format_csv_rows
     from snakesense.sim.motion import make_motion
     from snakesense.sim.sensors import SensorNetwork, load_profile
 
@@ -125,8 +125,8 @@ def write_can_log(path: Path, robot, seconds: float) -> None:
 
 def child(robot_file: str, source: str, seconds: float, warmup: float, out_json: str, record: str | None) -> None:
     from snakesense import Robot
-    from snakesense.pipeline import Window
-    from snakesense.runcmd import live
+    from snakesense.live.pipeline import Window
+    from snakesense.cli.run import run_live
 
     robot = Robot.from_toml(robot_file)
 
@@ -159,7 +159,7 @@ def child(robot_file: str, source: str, seconds: float, warmup: float, out_json:
     def on_started(pipeline, server) -> None:
         threading.Thread(target=measure, args=(pipeline, server), daemon=True).start()
 
-    live(robot, source, port=0, quiet=True, seconds=warmup + seconds + 60.0, record=record, on_started=on_started)
+    run_live(robot, source, port=0, quiet=True, seconds=warmup + seconds + 60.0, record=record, on_started=on_started)
 
 
 # ---- the parent ----

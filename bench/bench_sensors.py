@@ -160,11 +160,11 @@ def can_rates(per_frame_count: int, many_count: int, repeats: int) -> dict:
     return {"per_frame": single, "many": many, "per_frame_count": per_frame_count, "many_count": many_count}
 
 
-# ---- the frame assembler (snakesense.assembler; added by the "can" helper) ----
+# ---- the frame assembler (snakesense.sources.assembler; added by the "can" helper) ----
 
 def assembler_latency(seconds: float) -> dict:
     """NODES nodes at RATE_HZ on a python-can virtual bus, each on its own random phase (a
-    sender thread), read by a CanSource and assembled at RATE_HZ by snakesense.assembler.frames
+    sender thread), read by a CanSource and assembled at RATE_HZ by snakesense.sources.assembler.frames
     in this thread. Per frame, for each sensor whose newest sample is new: the latency the
     assembler adds (the frame's time minus that sample's arrival, Sample.t_s: its age in the
     frame) and the time from the send to the frame (the yaw word carries the sample number);
@@ -175,7 +175,7 @@ def assembler_latency(seconds: float) -> dict:
     import can
 
     from snakesense import Robot
-    from snakesense.assembler import FrameAssembler, frames
+    from snakesense.sources.assembler import FrameAssembler, frames
     from snakesense.sources import DEG_PER_LSB, open_source
 
     robot = Robot(modules=NODES - 1)
@@ -237,8 +237,8 @@ def receive_stage_costs(frames_count: int = 21000, repeats: int = 5) -> dict:
     import can
 
     from snakesense import Robot
-    from snakesense.assembler import FrameAssembler
-    from snakesense.sources import CanDecoder
+    from snakesense.sources.assembler import FrameAssembler
+    from snakesense.sources.can import CanDecoder
 
     robot = Robot(modules=NODES - 1)
     msgs = [can.Message(arbitration_id=i, data=d, is_extended_id=False)
@@ -278,7 +278,7 @@ def convert_rate(seconds: float, repeats: int) -> dict:
     import can
 
     from snakesense import Robot
-    from snakesense.capture import convert
+    from snakesense.sources.capture import convert
 
     robot = Robot(modules=NODES - 1)
     count = int(seconds * RATE_HZ)
@@ -294,13 +294,13 @@ def convert_rate(seconds: float, repeats: int) -> dict:
         rates, rows, size = [], 0, log.stat().st_size
         for _ in range(repeats):
             start = time.perf_counter()
-            rows = convert(log, robot, Path(folder) / "angles.csv", progress=False).rows
+            rows = convert(log, robot, Path(folder) / "angles.csv").rows
             rates.append(count * NODES / (time.perf_counter() - start))
     return {"frames": count * NODES, "rows": rows, "bytes": size, "frames_per_s": rates}
 
 
 def machine() -> dict:
-    from run import cpu_model  # bench/run.py, beside this file
+    from common import cpu_model  # bench/common.py, beside this file
 
     cpu = cpu_model()
     cc = os.environ.get("CC") or shutil.which("cc") or "cc"

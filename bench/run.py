@@ -9,7 +9,7 @@ For each n: per-frame latency of robot.shape(e, out=out) from Python, of the C c
 (bench/bench_core.c, built here with the package's flags), of Pinocchio's
 forwardKinematics + updateFramePlacements on the exported URDF, and batch throughput
 (module-frames per second) of robot.shape(E) with 1 and all threads and of the numpy
-peer snakesense.reference.shape_from_euler. Ours and the peers alternate repeat by
+peer snakesense.estimators.reference.shape_from_euler. Ours and the peers alternate repeat by
 repeat so that drift hits all of them; the headline is the best repeat, the median
 follows in parentheses. Results: bench/results/core.md and core.json (git-ignored).
 """
@@ -34,8 +34,10 @@ import pinocchio as pin
 
 import snakesense
 from snakesense import Robot, Tool
-from snakesense import reference as ref
-from snakesense.urdf import urdf_joint_names
+from snakesense.estimators import reference as ref
+from snakesense.model.urdf import urdf_joint_names
+
+from common import cpu_model  # bench/common.py, beside this file
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -231,17 +233,6 @@ def cli_timing(rows: int, repeats: int, n: int = 20) -> dict:
 # ---------------------------------------------------------------- report
 
 
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo, else platform.processor()."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
 def machine_info(c_cmd: list[str] | None) -> dict:
     cpu = cpu_model()
     info = {
@@ -289,7 +280,7 @@ def legend(batch_frames: int, threads_all: int, repeats: int, batch_repeats: int
             "updateFramePlacements (joint angles -> poses). ours/Pinocchio = Python time ratio, target <= 1.0 "
             f"at n = 20. Batch: T = {batch_frames} frames, best of {batch_repeats} interleaved repeats (median), "
             f"millions of module-frames per second; {threads_all} threads = threads=0 (all cores); "
-            "numpy = snakesense.reference.shape_from_euler; ours/numpy = throughput ratio, target >= 10x.")
+            "numpy = snakesense.estimators.reference.shape_from_euler; ours/numpy = throughput ratio, target >= 10x.")
 
 
 def cli_markdown(cli: dict) -> str:

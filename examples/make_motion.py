@@ -4,7 +4,7 @@ The robot (python-n4.toml) makes a smooth "arbitrary continuous movement": every
 angle theta_x, theta_y is a sum of three sinusoids with random amplitudes, frequencies and
 phases (seeded, so the file is reproducible). The base platform P0 is slightly tilted and
 yawed. Sensor orientations world_from_Pi = world_from_P0 * J1 * ... * Ji become WT901
-Euler angles (snakesense.reference, independent of the C core), get noise like a real
+Euler angles (snakesense.estimators.reference, independent of the C core), get noise like a real
 sensor (0.05 deg on roll and pitch, 0.5 deg on yaw, Gaussian sigma), and are quantised to
 the WT901's resolution of 180/32768 deg.
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snakesense import reference
+from snakesense.estimators import reference
 
 HERE = Path(__file__).resolve().parent
 WT901_STEP_DEG = 180.0 / 32768.0

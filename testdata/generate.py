@@ -3,8 +3,8 @@
 
     .venv/bin/python testdata/generate.py
 
-Uses numpy and snakesense/reference.py only (loaded from its file, so the C extension is
-never imported). Every case has its own fixed seed: rerunning rewrites identical files.
+Uses numpy and snakesense/estimators/reference.py only (loaded from its file with
+snakesense/model/rotations.py, so the C extension is never imported). Every case has its own fixed seed: rerunning rewrites identical files.
 
 How a case is made: true joint angles (and, optionally, a known twist per joint) give each
 module's relative rotation, Ry(ty) Rz(twist) Rx(tx) for "yx" or Rx(tx) Rz(twist) Ry(ty)
@@ -17,7 +17,9 @@ the written inputs and must reproduce the expected outputs to 1e-9.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
+import sys
+import types
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,9 +27,20 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-_spec = importlib.util.spec_from_file_location("snakesense_reference", HERE.parent / "src" / "snakesense" / "reference.py")
-ref = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(ref)
+
+
+def _load_reference() -> types.ModuleType:
+    """snakesense.estimators.reference without the package's __init__ files (they load the C extension)."""
+    src = HERE.parent / "src" / "snakesense"
+    for name, path in (("_snakesense_files", src), ("_snakesense_files.model", src / "model"),
+                       ("_snakesense_files.estimators", src / "estimators")):
+        package = types.ModuleType(name)
+        package.__path__ = [str(path)]
+        sys.modules[name] = package
+    return importlib.import_module("_snakesense_files.estimators.reference")
+
+
+ref = _load_reference()
 
 SEED = 20240611
 RATE_HZ = 100.0

@@ -1,4 +1,4 @@
-"""The frame assembler (snakesense.assembler): ages, stale and missing sensors, drops, the tick driver."""
+"""The frame assembler (snakesense.sources.assembler): ages, stale and missing sensors, drops, the tick driver."""
 
 import math
 import time
@@ -7,8 +7,9 @@ import uuid
 import numpy as np
 import pytest
 
-from snakesense import Robot, reference
-from snakesense.assembler import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, frames
+from snakesense import Robot
+from snakesense.estimators import reference
+from snakesense.sources.assembler import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, frames
 from snakesense.sources import STATUS_CHECKSUM_ERRORS, STATUS_SENSOR_TIMEOUT, Sample, Source, open_source
 
 ROBOT = Robot(modules=3)  # sensors P0..P3

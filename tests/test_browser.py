@@ -7,7 +7,7 @@ compares it with GET /api/frame of the same seq (within 0.01 mm), saves a screen
 build/e2e/, resumes; one test restarts the server under the page (it must reconnect by
 itself), the other binds a non-local address (the page must pass its token on).
 
-Needs the built viewer (web/ -> src/snakesense/static/, `make web`) and web/node_modules
+Needs the built viewer (web/ -> src/snakesense/live/static/, `make web`) and web/node_modules
 (`npm ci` in web/). Skipped only when Chromium is not installed (CI installs it).
 """
 
@@ -30,7 +30,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 WEB = ROOT / "web"
 SCRIPT = WEB / "e2e" / "viewer.e2e.mjs"
-STATIC_INDEX = ROOT / "src" / "snakesense" / "static" / "index.html"
+STATIC_INDEX = ROOT / "src" / "snakesense" / "live" / "static" / "index.html"
 CHROMIUM = Path(os.environ.get("SNAKESENSE_CHROMIUM", "/usr/bin/chromium"))
 SCREENSHOTS = ROOT / "build" / "e2e"
 ROBOT = ROOT / "examples" / "python-n4.toml"
@@ -45,7 +45,7 @@ URL_LINE = re.compile(r"serving the viewer at (http://\S+)")
 @pytest.fixture(scope="module")
 def run_cmd() -> list[str]:
     """`snakesense run` from this interpreter's environment."""
-    return [sys.executable, "-m", "snakesense.cli", "run"]
+    return [sys.executable, "-m", "snakesense", "run"]
 
 
 @pytest.fixture(scope="module")

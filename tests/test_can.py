@@ -20,8 +20,8 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 
 from snakesense import Robot, Sensor, _core
 from snakesense.sources import (DEG_PER_LSB, DPS_PER_LSB, G_PER_LSB, QUATERNION_PER_LSB, STATUS_CHECKSUM_ERRORS,
-                                STATUS_SENSOR_TIMEOUT, CanDecoder, CanSource, Sample, SourceError, dbc_file,
-                                open_source, parse_can_uri)
+                                STATUS_SENSOR_TIMEOUT, Sample, SourceError, open_source)
+from snakesense.sources.can import CanDecoder, CanSource, dbc_file, parse_can_uri
 
 KIND_FIRST_ID = {"euler": 0x100, "quaternion": 0x140, "gyro": 0x180, "accel": 0x1C0}
 SCALE = {"euler": DEG_PER_LSB, "quaternion": QUATERNION_PER_LSB, "gyro": DPS_PER_LSB, "accel": G_PER_LSB}
@@ -45,7 +45,7 @@ def db(dbc_path):
 # ---- the DBC: cantools decodes exactly what the C code encodes ----
 
 def test_shipped_dbc_is_what_the_generator_writes(repo_root, dbc_path):
-    spec = importlib.util.spec_from_file_location("make_dbc", repo_root / "src/snakesense/data/make_dbc.py")
+    spec = importlib.util.spec_from_file_location("make_dbc", repo_root / "tools/make_dbc.py")
     make_dbc = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(make_dbc)
     assert dbc_path.read_text(encoding="ascii") == make_dbc.dbc_text()

@@ -1,4 +1,4 @@
-"""The command line and its CSV reading and writing (snakesense.cli, snakesense.csvio)."""
+"""The command line and its CSV reading and writing (snakesense.cli, snakesense.io.csv)."""
 
 import importlib.util
 import os
@@ -10,10 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from snakesense import Robot, reference
-from snakesense.cli import main, run_shape
-from snakesense.csvio import (CsvError, angles_header, atomic_output, format_csv_rows, quaternion_columns,
-                              read_angles, shape_columns)
+from snakesense import Robot
+from snakesense.cli import main
+from snakesense.estimators import reference
+from snakesense.estimators.files import run_shape
+from snakesense.io.atomic import atomic_output
+from snakesense.io.csv import CsvError, angles_header, format_csv_rows, quaternion_columns, read_angles, shape_columns
 
 ROBOT_TOML = """\
 name = "test-n3"
@@ -286,7 +288,7 @@ def test_error_after_many_rows_leaves_no_output(tmp_path, robot, angles):
     out = tmp_path / "o" / "shape.csv"
     out.parent.mkdir()
     with pytest.raises(CsvError, match=r":48: column 's0_pitch_deg' \(column 3\): '1.2.3' is not a number"):
-        run_shape(robot, path, out, progress=False, chunk_rows=5)  # 9 chunks written before the bad one
+        run_shape(robot, path, out, chunk_rows=5)  # 9 chunks written before the bad one
     assert os.listdir(out.parent) == []
 
 

@@ -2,7 +2,7 @@
 
 Implementations:
   "core"       snakesense.Robot (the C core through the extension)
-  "reference"  snakesense.reference (vectorised numpy, written independently)
+  "reference"  snakesense.estimators.reference (vectorised numpy, written independently)
   "pinocchio"  Pinocchio on robot.to_urdf() (forward kinematics only)
 
 Synthetic sensor data is built here from elementary rotations and quaternion products,
@@ -22,8 +22,8 @@ import pinocchio as pin
 import pytest
 
 from snakesense import Robot, Tool, _core
-from snakesense import reference as ref
-from snakesense.urdf import urdf_joint_names
+from snakesense.estimators import reference as ref
+from snakesense.model.urdf import urdf_joint_names
 
 TOL_MM = 1e-9
 TOL_DEG = 1e-9

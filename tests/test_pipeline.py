@@ -1,4 +1,4 @@
-"""The live pipeline (snakesense.pipeline) and `snakesense run` (snakesense.runcmd) on replayed recordings."""
+"""The live pipeline (snakesense.live.pipeline) and `snakesense run` (snakesense.cli.run) on replayed recordings."""
 
 import math
 import os
@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 
 from snakesense import FrameAssembler, Robot, _core
-from snakesense.cli import run_shape
-from snakesense.csvio import angles_header, read_angles, shape_columns
-from snakesense.pipeline import (CalibrationError, DirectEstimator, Pipeline, Recorder, Window, load_calibration,
-                                 make_estimator)
+from snakesense.estimators import DirectEstimator, make_estimator
+from snakesense.estimators.files import run_shape
+from snakesense.io.csv import angles_header, read_angles, shape_columns
+from snakesense.live.pipeline import Pipeline, Window
+from snakesense.live.recorder import Recorder
+from snakesense.model.calibration import CalibrationError, load_calibration
 from snakesense.sources import DEG_PER_LSB, Sample, open_source
 
 WAIT_S = 30.0
@@ -227,7 +229,7 @@ def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp
         pipeline.close()
     assert stats.ended == "source ended"
     assert stats.frames == len(t_s) - 1  # frame k at t0 + k periods holds row k: the first is at t0 + 1 period
-    run_shape(robot, tmp_path / "rec" / "angles.csv", tmp_path / "reference.csv", progress=False)
+    run_shape(robot, tmp_path / "rec" / "angles.csv", tmp_path / "reference.csv")
     recorded = (tmp_path / "rec" / "shape.csv").read_bytes()
     assert recorded == (tmp_path / "reference.csv").read_bytes()
     with read_angles(tmp_path / "rec" / "angles.csv", robot) as reader:
@@ -271,7 +273,7 @@ def test_recorder_refuses_to_overwrite_a_recording(tmp_path, robot3):
 # ---- `snakesense run` in a subprocess ----
 
 def run_cmd(*args):
-    return [sys.executable, "-m", "snakesense.runcmd", *args]
+    return [sys.executable, "-m", "snakesense", *args]
 
 
 def wait_for_line(proc, text, timeout_s=WAIT_S):
@@ -383,7 +385,7 @@ def test_run_refuses_bad_options_with_exit_2(tmp_path, extra, message):
 def test_status_line_shows_rate_latency_sensors_and_g(tmp_path, robot3):
     import io
 
-    from snakesense.runcmd import StatusLine
+    from snakesense.cli.run import StatusLine
 
     csv = tmp_path / "angles.csv"
     write_angles_csv(csv, 3, seconds=0.5)

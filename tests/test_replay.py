@@ -18,8 +18,10 @@ import pytest
 
 from snakesense import Robot, _core
 from snakesense.cli import main
-from snakesense.csvio import angles_header, read_angles
-from snakesense.sources import DEG_PER_LSB, ReplaySource, SourceError, dbc_file, open_source
+from snakesense.io.csv import angles_header, read_angles
+from snakesense.sources import DEG_PER_LSB, SourceError, open_source
+from snakesense.sources.can import dbc_file
+from snakesense.sources.replay import ReplaySource
 
 NODES = 11           # the capture: 11 nodes (10 modules) at 100 Hz
 RATE_HZ = 100.0
@@ -361,7 +363,7 @@ def _wait_for_line(proc, text, timeout_s=WAIT_S):
 def test_a_signal_leaves_a_complete_readable_recording(capture, tmp_path, suffix, signum):
     _, log = capture
     out = tmp_path / f"stopped{suffix}"
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.cli", "record", "--source", f"replay:{log}",
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "record", "--source", f"replay:{log}",
                              "-o", str(out)], stderr=subprocess.PIPE, text=True)
     try:
         _wait_for_line(proc, "Ctrl-C to stop")
@@ -396,7 +398,7 @@ def test_angles_csv_replays_as_samples(tmp_path):
 
 
 def test_wt901_capture_replays_and_converts(tmp_path, capsys):
-    from snakesense.wt901capture import Wt901CaptureWriter
+    from snakesense.io.wt901capture import Wt901CaptureWriter
 
     robot = Robot(modules=1)
     robot_file = tmp_path / "r.toml"

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from snakesense import Robot, RobotFileError, _core
-from snakesense.robotfile import robot_from_dict, robot_from_toml
 
 GOOD = """\
 name = "arm"
@@ -25,14 +24,14 @@ def write(tmp_path, text, name="robot.toml"):
 def error_of(tmp_path, text, name="robot.toml"):
     path = write(tmp_path, text, name)
     with pytest.raises(RobotFileError) as info:
-        robot_from_toml(path)
+        Robot.from_toml(path)
     message = str(info.value)
     assert message.startswith(f"{path}: "), message
     return message
 
 
 def test_minimal_file_and_defaults(tmp_path):
-    robot = robot_from_toml(write(tmp_path, "modules = 2\nd1_mm = 10\nd2_mm = 15.5\n", "my-snake.toml"))
+    robot = Robot.from_toml(write(tmp_path, "modules = 2\nd1_mm = 10\nd2_mm = 15.5\n", "my-snake.toml"))
     assert robot.name == "my-snake"  # the file stem
     assert robot.modules == 2
     assert robot.d1_mm == (10.0, 10.0) and robot.d2_mm == (15.5, 15.5)
@@ -56,7 +55,7 @@ def test_full_file(tmp_path):
 
 
 def test_per_module_override(tmp_path):
-    robot = robot_from_toml(write(tmp_path, GOOD + """\
+    robot = Robot.from_toml(write(tmp_path, GOOD + """\
         [[module]]
         d1_mm = 31.0
         [[module]]
@@ -70,7 +69,7 @@ def test_per_module_override(tmp_path):
 
 
 def test_fewer_module_tables_than_modules_is_fine(tmp_path):
-    robot = robot_from_toml(write(tmp_path, GOOD + "[[module]]\nd2_mm = 1\n"))
+    robot = Robot.from_toml(write(tmp_path, GOOD + "[[module]]\nd2_mm = 1\n"))
     assert robot.d2_mm == (1.0, 30.0, 30.0)
 
 
@@ -127,7 +126,7 @@ def test_lengths_must_be_numbers_at_least_zero(tmp_path, value, shown):
 
 
 def test_zero_length_is_allowed(tmp_path):
-    assert robot_from_toml(write(tmp_path, "modules = 1\nd1_mm = 0\nd2_mm = 0.0\n")).d1_mm == (0.0,)
+    assert Robot.from_toml(write(tmp_path, "modules = 1\nd1_mm = 0\nd2_mm = 0.0\n")).d1_mm == (0.0,)
 
 
 def test_bad_length_in_module_table_names_the_module(tmp_path):
@@ -182,26 +181,26 @@ def test_toml_syntax_error_names_line_and_column(tmp_path):
 def test_missing_file(tmp_path):
     path = tmp_path / "nope.toml"
     with pytest.raises(RobotFileError, match=f"^{path}: robot file not found$"):
-        robot_from_toml(path)
+        Robot.from_toml(path)
 
 
 def test_directory_instead_of_file(tmp_path):
     with pytest.raises(RobotFileError, match="is a directory"):
-        robot_from_toml(tmp_path)
+        Robot.from_toml(tmp_path)
 
 
 def test_not_utf8(tmp_path):
     path = tmp_path / "robot.toml"
     path.write_bytes(b"name = \"\xff\"\nmodules = 1\n")
     with pytest.raises(RobotFileError, match=f"^{path}: "):
-        robot_from_toml(path)
+        Robot.from_toml(path)
 
 
 def test_robot_from_dict_names_its_source():
-    robot = robot_from_dict({"modules": 1, "d1_mm": 5, "d2_mm": 6})
+    robot = Robot.from_dict({"modules": 1, "d1_mm": 5, "d2_mm": 6})
     assert robot.name == "robot" and robot.d2_mm == (6.0,)
     with pytest.raises(RobotFileError, match=r"^cfg: key 'd2_mm' must be a number >= 0 mm, got -1$"):
-        robot_from_dict({"modules": 1, "d1_mm": 5, "d2_mm": -1}, source="cfg")
+        Robot.from_dict({"modules": 1, "d1_mm": 5, "d2_mm": -1}, source="cfg")
 
 
 def test_robot_file_error_is_a_value_error():

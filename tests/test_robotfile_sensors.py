@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from snakesense import Robot, RobotFileError, Sensor
-from snakesense.reference import matrix_from_euler_deg
-from snakesense.robotfile import robot_from_dict, robot_from_toml
+from snakesense.model.rotations import matrix_from_euler_deg
 
 BASE = """\
 name = "arm"
@@ -24,13 +23,13 @@ def write(tmp_path, text):
 
 
 def load(tmp_path, text):
-    return robot_from_toml(write(tmp_path, BASE + text))
+    return Robot.from_toml(write(tmp_path, BASE + text))
 
 
 def error_of(tmp_path, text):
     path = write(tmp_path, BASE + text)
     with pytest.raises(RobotFileError) as info:
-        robot_from_toml(path)
+        Robot.from_toml(path)
     message = str(info.value)
     assert message.startswith(f"{path}: "), message
     return message
@@ -160,6 +159,6 @@ def test_empty_array_names_every_platform(tmp_path):
 def test_from_dict_and_robot_from_toml_agree(tmp_path):
     data = {"modules": 1, "d1_mm": 5, "d2_mm": 6,
             "sensors": [{"platform": 1, "port": "/dev/b"}, {"platform": 0, "port": "/dev/a", "rpy_deg": [1, 2, 3]}]}
-    robot = robot_from_dict(data)
+    robot = Robot.from_dict(data)
     assert robot.sensors == (Sensor(0, 0, "/dev/a", None, (1.0, 2.0, 3.0)), Sensor(1, 1, "/dev/b"))
     assert robot == Robot(modules=1, d1_mm=5, d2_mm=6, name="robot", sensors=robot.sensors)

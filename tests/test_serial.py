@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from snakesense import Robot, Sensor
-from snakesense.reference import matrix_from_euler_deg, matrix_from_quaternion
-from snakesense.serial_source import DEFAULT_BAUD, PortSpec, SerialSource, parse_serial_uri
+from snakesense.model.rotations import matrix_from_euler_deg, matrix_from_quaternion
+from snakesense.sources.serialport import DEFAULT_BAUD, PortSpec, SerialSource, parse_serial_uri
 from snakesense.sources import SourceError, open_source
-from snakesense.wt901capture import (MAGIC, CaptureError, Wt901CaptureReader, Wt901CaptureWriter, open_capture,
+from snakesense.io.wt901capture import (MAGIC, CaptureError, Wt901CaptureReader, Wt901CaptureWriter, open_capture,
                                      packet_starts)
 from wt901sim import SimulatedWt901, encode, raw_angle
 

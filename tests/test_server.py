@@ -1,4 +1,4 @@
-"""The API server (snakesense.server): schemas of /api/robot, /api/frame and /ws, control messages,
+"""The API server (snakesense.live.server): schemas of /api/robot, /api/frame and /ws, control messages,
 the token on non-loopback binds, the WebSocket Origin check, static files; and `snakesense run` serving."""
 
 import asyncio
@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 from snakesense import FrameAssembler, Robot, Sensor, Tool
-from snakesense.pipeline import DirectEstimator, Result
-from snakesense.server import (API_VERSION, FrameEncoder, Server, _Client, encode_frame, frame_message, is_loopback,
+from snakesense.estimators import DirectEstimator
+from snakesense.live.pipeline import Result
+from snakesense.live.server import (API_VERSION, FrameEncoder, Server, _Client, encode_frame, frame_message, is_loopback,
                                paused_copy)
 
 WAIT_S = 20.0
@@ -428,7 +429,7 @@ def test_run_serves_the_api_and_records_on_command_then_stops_on_sigterm(tmp_pat
     robot_file.write_text(ROBOT_TOML)
     csv = tmp_path / "angles.csv"
     t_s = write_angles_csv(csv, 4, seconds=60.0)
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.runcmd", "run", str(robot_file), "--source",
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "run", str(robot_file), "--source",
                              f"replay:{csv}", "--port", "0", "--seconds", "60"], cwd=tmp_path,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
@@ -471,7 +472,7 @@ def test_run_serves_the_api_and_records_on_command_then_stops_on_sigterm(tmp_pat
 
 
 def test_demo_serves_the_simulated_10_module_robot_and_stops_after_seconds(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.runcmd", "demo", "--port", "0", "--seconds", "6"],
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "demo", "--port", "0", "--seconds", "6"],
                             cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         fd, data, url = proc.stderr.fileno(), b"", None

@@ -16,8 +16,7 @@ import pinocchio as pin
 import pytest
 
 from snakesense import Robot, Sensor, Tool
-from snakesense.assembler import FrameAssembler, frames
-from snakesense.csvio import format_csv_rows, shape_columns, shape_table
+from snakesense.io.csv import format_csv_rows, shape_columns, shape_table
 from snakesense.sim.motion import MOTION_KINDS, MotionError, make_motion, motion_function, read_joint_csv
 from snakesense.sim.sensors import (Disturbance, DropoutEpisode, ProfileError, SensorNetwork, SensorProfile,
                                     load_profile, quantise_angle_deg, quantise_quaternion)
@@ -25,7 +24,8 @@ from snakesense.sim.source import SimSource
 from snakesense.sim.virtual import (VirtualRobot, axis_rotation, jlog3, log3, nearest_ujoint,
                                     quaternion_from_rotation, rotation_from_quaternion, rotation_from_rpy_deg,
                                     rpy_deg_from_rotation)
-from snakesense.sources import DEG_PER_LSB, QUATERNION_PER_LSB, Source, SourceError, open_source
+from snakesense.sources import (DEG_PER_LSB, QUATERNION_PER_LSB, FrameAssembler, Source, SourceError, frames,
+                                open_source)
 
 TOL_MM = 1e-9
 TOL_DEG = 1e-9

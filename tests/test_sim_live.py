@@ -17,12 +17,13 @@ import pytest
 
 from snakesense import Robot, Sensor
 from snakesense.cli import main
-from snakesense.serial_source import SerialSource
-from snakesense.sim.cli_simulate import simulate
+from snakesense.sim.simulate import simulate
 from snakesense.sim.live import CanTransmitter, PtyTransmitter, play, raw_words
 from snakesense.sim.motion import make_motion
 from snakesense.sim.sensors import SensorNetwork, SensorProfile
-from snakesense.sources import DEG_PER_LSB, QUATERNION_PER_LSB, CanSource, SourceError, open_source
+from snakesense.sources import DEG_PER_LSB, QUATERNION_PER_LSB, SourceError, open_source
+from snakesense.sources.can import CanSource
+from snakesense.sources.serialport import SerialSource
 
 WAIT_S = 30.0  # upper bound of every wait
 
@@ -208,7 +209,7 @@ def test_simulate_to_serial_prints_the_ports_and_sends_the_simulated_angles(robo
     robot = Robot.from_toml(robot_file)
     seconds, seed = 20, 4  # longer than the test reads: it ends the command with Ctrl-C (SIGINT)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.cli", "simulate", str(robot_file), "--seconds",
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "simulate", str(robot_file), "--seconds",
                              str(seconds), "--seed", str(seed), "--to", "serial"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     lines: queue.Queue = queue.Queue()
@@ -257,7 +258,7 @@ def test_simulate_to_udp_multicast_reaches_another_process(robot_file):
 
     def start():
         source = open_source(f"can:udp_multicast:{GROUP}", robot)
-        proc = subprocess.Popen([sys.executable, "-m", "snakesense.cli", "simulate", str(robot_file), "--seconds",
+        proc = subprocess.Popen([sys.executable, "-m", "snakesense", "simulate", str(robot_file), "--seconds",
                                  str(seconds), "--seed", str(seed), "--quiet", "--to", f"can:udp_multicast:{GROUP}"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         return source, proc

@@ -1,12 +1,11 @@
-"""``snakesense simulate`` to files (snakesense.sim.cli_simulate): formats, seeds, accuracy, errors."""
+"""``snakesense simulate`` to files (snakesense.sim.simulate): formats, seeds, accuracy, errors."""
 
 import numpy as np
 import pytest
 
-from snakesense import Robot
 from snakesense.cli import main
-from snakesense.csvio import angles_header, shape_columns
-from snakesense.sim.cli_simulate import simulate
+from snakesense.io.csv import angles_header, shape_columns
+from snakesense.sim.simulate import simulate
 from snakesense.sources import DEG_PER_LSB
 
 ROBOT_TOML = """\

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from snakesense import Robot
-from snakesense import report as report_module
-from snakesense import validate
 from snakesense.cli import main
-from snakesense.csvio import ShapeWriter, angles_header, format_csv_rows, quaternion_columns, shape_columns
+from snakesense.io.csv import ShapeWriter, angles_header, format_csv_rows, quaternion_columns, shape_columns
 from snakesense.sim.motion import make_motion
 from snakesense.sim.virtual import VirtualRobot, quaternion_from_rotation, rotation_from_rpy_deg, rpy_deg_from_rotation
+from snakesense.validate import hil as validate
+from snakesense.validate import report as report_module
 
 # Pinocchio (the virtual model) and matplotlib (the figures) are needed: no skipping, CI must run these.
 

@@ -12,7 +12,9 @@ import struct
 import numpy as np
 import pytest
 
-from snakesense import _core, wt901_tool
+from snakesense import _core
+from snakesense.cli import wt901 as wt901_cli
+from snakesense.sources import wt901_setup as wt901_tool
 from wt901sim import SimulatedWt901, encode, quaternion_wxyz, raw_angle
 
 QUANTUM_DEG = 180.0 / 32768.0
@@ -160,7 +162,7 @@ def test_bad_command_values():
 def parser():
     p = argparse.ArgumentParser(prog="snakesense")
     sub = p.add_subparsers(dest="command", required=True)
-    wt901_tool.register(sub)
+    wt901_cli.register(sub)
     return p
 
 
@@ -300,7 +302,7 @@ def test_wrong_baud_rate_option_is_used(parser, sensor, monkeypatch):
     sim = sensor()
     opened = []
     real = wt901_tool.open_port
-    monkeypatch.setattr(wt901_tool, "open_port", lambda port, baud: opened.append(baud) or real(port, baud))
+    monkeypatch.setattr(wt901_cli, "open_port", lambda port, baud: opened.append(baud) or real(port, baud))
     assert run(parser, sim.link, "--baud", 9600, "save") == 0
     assert run(parser, sim.link, "save", "--baud", 230400) == 0
     assert run(parser, sim.link, "save") == 0

@@ -1,12 +1,12 @@
 // Builds the viewer into the Python package's static files, served by `snakesense run`
-// (src/snakesense/static/ is git-ignored: the bundle is a build output, never committed).
+// (src/snakesense/live/static/ is git-ignored: the bundle is a build output, never committed).
 import { fileURLToPath } from "node:url";
 import { defineConfig } from "vitest/config";
 
 export default defineConfig({
   base: "./", // relative asset URLs: the page works under any mount point of the server
   build: {
-    outDir: fileURLToPath(new URL("../src/snakesense/static/", import.meta.url)),
+    outDir: fileURLToPath(new URL("../src/snakesense/live/static/", import.meta.url)),
     emptyOutDir: true, // the directory belongs to this build only
     target: "es2022",
     chunkSizeWarningLimit: 1024, // three.js is one ~600 kB chunk; nothing to split for a local tool

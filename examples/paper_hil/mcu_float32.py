@@ -20,7 +20,8 @@ import sys
 import numpy as np
 
 from snakesense import Robot
-from snakesense.csvio import atomic_output, format_csv_rows, read_angles, shape_columns
+from snakesense.io.atomic import atomic_output
+from snakesense.io.csv import format_csv_rows, read_angles, shape_columns
 
 F = np.float32
 

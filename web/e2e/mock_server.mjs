@@ -1,7 +1,7 @@
 #!/usr/bin/env node
 // A stand-in for `snakesense run` speaking the server API v1 (docs/api.md): /api/robot,
 // /api/frame, /ws with pause/resume/record/calibrate, and the built viewer from
-// ../src/snakesense/static. For developing and looking at the viewer without the Python
+// ../src/snakesense/live/static. For developing and looking at the viewer without the Python
 // pipeline: the robot moves by its own smooth joint trajectories (forward kinematics here,
 // in the conventions of docs/conventions.md), with made-up sensor health.
 //
@@ -26,7 +26,7 @@ const { values: opt } = parseArgs({
     "tool-z": { type: "string", default: "40" },
     "joint-order": { type: "string", default: "yx" },
     token: { type: "string" },
-    static: { type: "string", default: fileURLToPath(new URL("../../src/snakesense/static/", import.meta.url)) },
+    static: { type: "string", default: fileURLToPath(new URL("../../src/snakesense/live/static/", import.meta.url)) },
     "stale-sensor": { type: "string" }, // this sensor goes stale for 2 s every 8 s
     "missing-sensor": { type: "string" }, // this sensor is never heard (NaN above it)
     "twist-sensor": { type: "string" }, // this sensor shows a large twist (disturbed heading)

@@ -5,7 +5,8 @@
 
 Submodules: ``virtual`` (VirtualRobot), ``motion`` (make_motion), ``sensors`` (SensorProfile,
 load_profile, SensorNetwork), ``source`` (SimSource, behind ``open_source("sim...")``),
-``live`` (CAN and pseudo-terminal outputs). Names are imported on first use, so that
+``live`` (CAN and pseudo-terminal outputs), ``simulate`` (a whole simulated run and its files),
+``demo`` (the built-in demo robot and its source). Names are imported on first use, so that
 ``snakesense.sim.motion`` works without Pinocchio.
 """
 
@@ -21,6 +22,8 @@ _NAMES = {
     "SensorProfile": "sensors", "ProfileError": "sensors", "load_profile": "sensors", "SensorNetwork": "sensors",
     "SimulatedRecording": "sensors", "Disturbance": "sensors", "DropoutEpisode": "sensors",
     "SimSource": "source", "open_sim_source": "source",
+    "Simulation": "simulate", "simulate": "simulate", "write_angles": "simulate", "write_truth": "simulate",
+    "demo_robot": "demo", "demo_source": "demo",
 }
 
 __all__ = sorted(_NAMES)

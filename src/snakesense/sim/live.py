@@ -45,8 +45,9 @@ from pathlib import Path
 from typing import Any, Iterable, Protocol, Sequence
 
 from .. import _core
-from ..robot import Robot
-from ..sources import DEG_PER_LSB, DPS_PER_LSB, G_PER_LSB, QUATERNION_PER_LSB, Sample, open_can_bus
+from ..model import Robot
+from ..sources.base import DEG_PER_LSB, DPS_PER_LSB, G_PER_LSB, QUATERNION_PER_LSB, Sample
+from ..sources.can import open_can_bus
 
 # kind -> (units per LSB, WT901 packet type, number of words)
 _KINDS = {

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..robot import Robot
+from ..model import Robot
 
 MOTION_KINDS = ("random", "sweep", "arbitrary", "still", "csv")
 SWEEP_AMPLITUDE = 0.9          # of the joint limit

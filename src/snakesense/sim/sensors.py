@@ -31,8 +31,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ..robot import Robot
-from ..sources import DEG_PER_LSB, QUATERNION_PER_LSB, Sample
+from ..model import Robot
+from ..sources.base import DEG_PER_LSB, QUATERNION_PER_LSB, Sample
 from .virtual import VirtualRobot, quaternion_from_rotation, rotation_from_rpy_deg, rpy_deg_from_rotation
 
 LSB_PER_DEG = 32768.0 / 180.0

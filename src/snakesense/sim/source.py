@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from ..robot import Robot
-from ..sources import Sample, Source, SourceError
+from ..model import Robot
+from ..sources.base import Sample, Source, SourceError
 from .motion import MOTION_KINDS, MotionError, motion_function
 from .sensors import ProfileError, SensorNetwork, SensorProfile
 

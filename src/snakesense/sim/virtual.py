@@ -2,7 +2,7 @@
 
 It plays the part of the paper's Simscape model on dSPACE (Section 4): the same sensor
 data go through it and through snakesense's algorithm, and the two must agree. Nothing
-here uses snakesense's kinematics (the C core or ``snakesense.reference``):
+here uses snakesense's kinematics (the C core or ``snakesense.estimators.reference``):
 
 - the model is ``pin.buildModelFromXML(robot.to_urdf())``; forward kinematics is
   Pinocchio's ``forwardKinematics`` + ``updateFramePlacements`` on frames p1..pN and g;
@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from ..robot import Robot
-from ..urdf import urdf_joint_names
+from ..model import Robot
+from ..model.urdf import urdf_joint_names
 
 PROJECTION_TOLERANCE_RAD = 1e-12   # the projection stops when every Newton step is below this
 PROJECTION_MAX_ITERATIONS = 50

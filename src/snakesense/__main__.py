@@ -1,0 +1,7 @@
+"""``python -m snakesense ...``: the same as ``snakesense ...``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,3 @@
+"""snakesense's version (pyproject.toml holds the same number)."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,50 @@
+"""``snakesense record --source SRC -o FILE``: a source's raw frames or bytes to a capture file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from ..model import Robot
+from ..sources.capture import record
+from .common import CONVENTIONS, SOURCES_HELP, positive, stop_on_signals
+
+
+def register(sub: Any) -> None:
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = sub.add_parser("record", formatter_class=fmt, help="record a CAN bus or serial sensors to a file",
+                       description="Record the raw frames of a CAN source to a python-can log (the format "
+                                   "by the suffix: .log candump -L, .asc, .blf, .trc), or the bytes of a "
+                                   "serial source to a WT901 capture (.wt901), until Ctrl-C, SIGTERM or "
+                                   "--seconds. The file is closed properly on every stop: complete and "
+                                   "readable.\n\n" + SOURCES_HELP,
+                       epilog=CONVENTIONS)
+    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:LOG (see above)")
+    p.add_argument("-o", "--output", required=True, metavar="capture.log", help="the recording (not replaced "
+                   "unless --overwrite)")
+    p.add_argument("--seconds", type=positive, metavar="N", help="stop after N seconds")
+    p.add_argument("--robot", metavar="ROBOT.toml", help="robot description (serial: maps ports to platforms)")
+    p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible, not in real time")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    p.add_argument("--quiet", action="store_true", help="no messages")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = Robot.from_toml(args.robot) if args.robot else None
+
+    def started() -> None:
+        if not args.quiet:
+            print(f"snakesense: recording {args.source} to {args.output}; Ctrl-C to stop", file=sys.stderr,
+                  flush=True)
+
+    with stop_on_signals() as stop:
+        stats = record(args.source, args.output, seconds=args.seconds, robot=robot, fast=args.fast,
+                       overwrite=args.overwrite, started=started, stop=stop)
+    if not args.quiet:
+        what = f"{stats.bytes} bytes" if args.source.startswith("serial:") else f"{stats.frames} frames"
+        problems = ", ".join(f"{k} {v}" for k, v in stats.counters.items() if v)
+        print(f"snakesense: recorded {what} in {stats.seconds:.1f} s to {args.output}"
+              f"{f' ({problems})' if problems else ''}", file=sys.stderr)
+    return 0

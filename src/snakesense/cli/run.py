@@ -1,0 +1,221 @@
+"""``snakesense run ROBOT.toml --source SRC``: live shape sensing (snakesense.live) with its status
+line, banner and summary; ``snakesense demo`` (snakesense.cli.demo) is the same on the simulator."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+import webbrowser
+from typing import Any, Callable, TextIO
+
+from ..estimators import ESTIMATORS
+from ..live import DEFAULT_RATE_HZ, LiveRun, Pipeline, PipelineStats, Result, live
+from ..live.session import DEFAULT_HOST, DEFAULT_PORT
+from ..model import Robot
+from ..model.calibration import load_calibration
+from ..sources import DEFAULT_MAX_AGE_MS, Source
+from .common import CONVENTIONS, SOURCES_HELP, port, positive, stop_on_signals
+
+STATUS_TTY_S = 0.25    # the status line is redrawn this often on a terminal
+STATUS_PLAIN_S = 5.0   # and printed this often otherwise
+
+
+def _fmt(x: float, spec: str) -> str:
+    return "-" if x != x else format(x, spec)
+
+
+class StatusLine:
+    """A pipeline output printing one line of live status: rate, latency p50/p99, sensors, G.
+
+    On a terminal the line is redrawn in place (``\\r``) every STATUS_TTY_S, else a plain line
+    every STATUS_PLAIN_S.
+    """
+
+    def __init__(self, pipeline: Pipeline, out: TextIO, server: Any = None, tty: bool | None = None):
+        self.pipeline = pipeline
+        self.server = server
+        self.out = out
+        self.tty = out.isatty() if tty is None else tty
+        self.every_s = STATUS_TTY_S if self.tty else STATUS_PLAIN_S
+        self._next_s = time.monotonic() + (0.0 if self.tty else 1.0)
+        self._shown = False
+
+    def on_result(self, result: Result) -> None:
+        now = time.monotonic()
+        if now >= self._next_s:
+            self._next_s = now + self.every_s
+            self.show(result)
+
+    def line(self, result: Result) -> str:
+        stats: PipelineStats = self.pipeline.stats
+        frame, shape = result.frame, result.shape
+        p50, p99 = stats.latency_ms.percentiles()
+        ok = frame.state.count("ok")
+        bad = [f"P{p}{'?' if s == 'missing' else ''}" for p, s in enumerate(frame.state) if s != "ok"]
+        sensors = f"sensors {ok}/{len(frame.state)} ok" + (f" (stale: {' '.join(bad)})" if bad else "")
+        g, r = shape.g_xyz_mm, shape.g_rpy_deg
+        parts = [f"{_fmt(stats.rate_hz(), '.1f')} Hz", f"latency p50 {_fmt(p50, '.2f')} p99 {_fmt(p99, '.2f')} ms",
+                 sensors,
+                 f"G {_fmt(g[0], '.1f')} {_fmt(g[1], '.1f')} {_fmt(g[2], '.1f')} mm "
+                 f"rpy {_fmt(r[0], '.1f')} {_fmt(r[1], '.1f')} {_fmt(r[2], '.1f')} deg"]
+        if stats.overruns or stats.skipped:
+            parts.append(f"overruns {stats.overruns} skipped {stats.skipped}")
+        server = self.server
+        if server is not None:
+            clients = len(server._clients)
+            if clients:
+                _, ws99 = server.send_latency_ms.percentiles()
+                parts.append(f"ws {clients} p99 {_fmt(ws99, '.2f')} ms")
+            if server.paused:
+                parts.append("PAUSED")
+        if result.recording:
+            parts.append("REC")
+        return "  ".join(parts)
+
+    def show(self, result: Result) -> None:
+        text = self.line(result)
+        if self.tty:
+            width = shutil.get_terminal_size((120, 24)).columns - 1
+            self.out.write("\r" + text[:width].ljust(width))
+        else:
+            self.out.write(f"snakesense: {text}\n")
+        self.out.flush()
+        self._shown = True
+
+    def close(self) -> None:
+        if self.tty and self._shown:
+            self.out.write("\n")
+            self.out.flush()
+            self._shown = False
+
+
+def run_live(robot: Robot, source: str | Source, *, title: str = "snakesense", quiet: bool = False,
+             open_browser: bool = False, out: TextIO | None = None,
+             on_started: Callable[[Pipeline, Any], None] | None = None, **options: Any) -> LiveRun:
+    """snakesense.live.live with what a person at the terminal sees: the banner (the viewer's
+    address), the status line, the source-ended note and the summary, stopped by SIGINT/SIGTERM.
+    options: those of ``live`` (rate_hz, record, port, serve, seconds, ...)."""
+    out = out if out is not None else sys.stderr
+
+    def started(pipeline: Pipeline, server: Any) -> None:
+        _banner(out, title, robot, pipeline.source, options.get("rate_hz", DEFAULT_RATE_HZ), server, pipeline, quiet)
+        if server is not None and open_browser:
+            webbrowser.open(server.url)
+        if not quiet:
+            pipeline.outputs.append(StatusLine(pipeline, out, server))
+        if on_started is not None:
+            on_started(pipeline, server)
+
+    def source_ended(pipeline: Pipeline, server: Any) -> None:
+        _status_close(pipeline)
+        if not quiet:
+            print(f"{title}: the source has ended; the last frame stays on show at {server.base_url} until Ctrl-C",
+                  file=out, flush=True)
+
+    with stop_on_signals() as stop:
+        result = live(robot, source, stop=stop, on_started=started, on_source_ended=source_ended, **options)
+    if not quiet:
+        _summary(out, title, result.pipeline, result.recording)
+    return result
+
+
+def _status_close(pipeline: Pipeline) -> None:
+    for o in pipeline.outputs:
+        if isinstance(o, StatusLine):
+            o.close()
+            pipeline.outputs.remove(o)
+            return
+
+
+def _banner(out: TextIO, title: str, robot: Robot, source: Source, rate_hz: float, server: Any,
+            pipeline: Pipeline, quiet: bool) -> None:
+    if quiet and server is None:
+        return
+    lines = []
+    if not quiet:
+        lengths = sorted(set(robot.d1_mm + robot.d2_mm))
+        length_text = f"d1 = d2 = {lengths[0]:g} mm" if len(lengths) == 1 else "per-module lengths"
+        lines.append(f"{title}: robot {robot.name} ({robot.modules} modules, {length_text}), source "
+                     f"{source.uri}, {rate_hz:g} Hz")
+        if pipeline.recorder is not None:
+            lines.append(f"{title}: recording to {pipeline.recorder.directory}/angles.csv and shape.csv")
+    if server is not None:
+        lines.append(f"{title}: serving the viewer at {server.url}")  # printed even with --quiet: the address
+        if server.host in ("0.0.0.0", "::", ""):
+            import socket
+
+            lines.append(f"{title}: from other machines: http://{socket.gethostname()}:{server.port}/"
+                         f"?token={server.token}")
+        if server.token:
+            lines.append(f"{title}: a token is required on {server.host}; it is in the address above "
+                         f"(or send Authorization: Bearer {server.token})")
+    if not quiet:
+        lines.append(f"{title}: Ctrl-C to stop")
+    out.write("\n".join(lines) + "\n")
+    out.flush()
+
+
+def _summary(out: TextIO, title: str, pipeline: Pipeline, recording: Any) -> None:
+    s = pipeline.stats
+    p50, p99 = s.latency_ms.percentiles()
+    rate = s.mean_rate_hz()
+    text = (f"{title}: {s.frames} frames in {s.seconds:.1f} s ({_fmt(rate, '.1f')} Hz; {s.ended}), latency p50 "
+            f"{_fmt(p50, '.2f')} p99 {_fmt(p99, '.2f')} ms, {s.overruns} overruns, {s.skipped} ticks skipped, "
+            f"{s.degraded} degraded frames")
+    if recording is not None:
+        text += f"; recorded {recording.rows} rows to {recording.directory}"
+        if recording.skipped_missing:
+            text += f" ({recording.skipped_missing} frames before every sensor was heard not recorded)"
+    print(text, file=out, flush=True)
+
+
+
+def add_live_options(p: argparse.ArgumentParser, *, demo: bool) -> None:
+    p.add_argument("--rate", type=positive, default=DEFAULT_RATE_HZ, metavar="HZ",
+                   help=f"frame rate (default {DEFAULT_RATE_HZ:g} Hz)")
+    p.add_argument("--max-age-ms", type=positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
+                   help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+    if not demo:
+        p.add_argument("--calibration", metavar="FILE", help="calibration file (not supported yet)")
+        p.add_argument("--estimator", default="direct", metavar="NAME",
+                       help=f"shape estimator (default direct; available: {', '.join(sorted(ESTIMATORS))})")
+    p.add_argument("--record", metavar="DIR", help="write DIR/angles.csv and DIR/shape.csv as the run goes "
+                   "(complete after any stop; the files must not exist)")
+    p.add_argument("--host", default=DEFAULT_HOST, help=f"address to serve on (default {DEFAULT_HOST}; any other "
+                   "address requires the token printed at start)")
+    p.add_argument("--port", type=port, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; 0: a free port)")
+    p.add_argument("--no-server", action="store_true", help="no API and no viewer")
+    p.add_argument("--open", action="store_true", help="open the viewer in the browser")
+    p.add_argument("--seconds", type=positive, metavar="S", help="stop after S seconds")
+    if not demo:
+        p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible")
+    p.add_argument("--quiet", action="store_true", help="no status line and no summary (the address is printed)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.calibration is not None:  # before anything is opened
+        load_calibration(args.calibration)
+    robot = Robot.from_toml(args.robot)
+    run_live(robot, args.source, rate_hz=args.rate, max_age_ms=args.max_age_ms, estimator=args.estimator,
+             calibration=args.calibration, record=args.record, host=args.host, port=args.port,
+             serve=not args.no_server, open_browser=args.open, seconds=args.seconds, fast=args.fast, quiet=args.quiet)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = subparsers.add_parser(
+        "run", formatter_class=fmt, help="live shape sensing: pipeline, recording, API and 3D viewer",
+        description="Read the sensors of --source, compute the shape at --rate and serve it (the API of "
+                    "docs/api.md and the 3D viewer) until Ctrl-C, SIGTERM or --seconds. A status line shows "
+                    "the rate, the latency from the newest sample to the result (p50/p99), the sensors' "
+                    "health and G's pose. A stale or missing sensor marks the frame degraded; the run goes "
+                    "on. --record writes angles.csv and shape.csv (docs/formats.md) as the run goes. Without "
+                    "a server the run ends with a replay; with one the last frame stays on show.\n\n"
+                    + SOURCES_HELP, epilog=CONVENTIONS)
+    p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:FILE (see above)")
+    add_live_options(p, demo=False)
+    p.set_defaults(func=run)

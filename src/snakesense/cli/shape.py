@@ -1,0 +1,46 @@
+"""``snakesense shape ROBOT.toml ANGLES.csv -o SHAPE.csv``: the shape of every row of a file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from ..estimators.files import run_shape
+from ..model import Robot
+from .common import CONVENTIONS, ProgressBar, non_negative_int
+
+SHAPE_HELP = """\
+Reads ANGLES.csv (t_s and, per sensor i = 0..n, si_roll_deg, si_pitch_deg, si_yaw_deg,
+or si_qw, si_qx, si_qy, si_qz; any column order, other columns ignored) and writes
+SHAPE.csv: t_s, j1_x_deg, j1_y_deg, ..., then pj_x_mm, pj_y_mm, pj_z_mm, pj_roll_deg,
+pj_pitch_deg, pj_yaw_deg for j = 1..n and the same six for g_ (6 decimals).
+The output appears only when the whole input was read without error."""
+
+
+
+def register(sub: Any) -> None:
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = sub.add_parser("shape", formatter_class=fmt, help="sensor angles CSV -> joint angles and poses CSV",
+                       description="Compute the robot's shape for every row of a sensor-angles CSV.\n\n" + SHAPE_HELP,
+                       epilog=CONVENTIONS)
+    p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    p.add_argument("angles", metavar="ANGLES.csv", help="sensor angles, one row per frame")
+    p.add_argument("-o", "--output", metavar="SHAPE.csv", required=True, help="output CSV (replaced atomically)")
+    p.add_argument("--threads", type=non_negative_int, default=0, metavar="N", help="worker threads (default 0: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = Robot.from_toml(args.robot)
+    with ProgressBar(False if args.quiet else None, unit=" rows", unit_scale=True) as bar:
+        stats = run_shape(robot, args.angles, args.output, threads=args.threads, progress=bar)
+    if not args.quiet:
+        rate = stats.rows / stats.seconds if stats.seconds > 0 else float("inf")
+        twist = (f"max |twist| {abs(stats.max_twist_deg):.3f} deg on joint {stats.max_twist_joint} "
+                 f"(t_s {stats.max_twist_t_s:g})" if stats.rows else "no rows")
+        print(f"snakesense: {stats.rows} rows in {stats.seconds:.2f} s ({rate:,.0f} rows/s; read "
+              f"{stats.read_s:.2f} s, compute {stats.compute_s:.2f} s, write {stats.write_s:.2f} s); "
+              f"{twist}; wrote {args.output}", file=sys.stderr)
+    return 0

@@ -1,0 +1,89 @@
+"""An estimator over a whole file: ANGLES.csv in, SHAPE.csv out, streamed chunk by chunk
+(``snakesense shape``; formats: docs/formats.md)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..io.atomic import atomic_output
+from ..io.csv import CsvError, ShapeWriter, read_angles
+from ..model import Robot, Shape
+
+
+@dataclass
+class ShapeStats:
+    """What ``run_shape`` saw: counts, ranges and time spent (seconds) per stage."""
+
+    rows: int = 0
+    seconds: float = 0.0
+    t_first_s: float = float("nan")
+    t_last_s: float = float("nan")
+    g_min_mm: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
+    g_max_mm: np.ndarray = field(default_factory=lambda: np.full(3, -np.inf))
+    max_abs_joint_deg: np.ndarray = field(default_factory=lambda: np.zeros(2))  # theta_x, theta_y
+    max_twist_deg: float = 0.0  # signed value of the largest |twist|
+    max_twist_joint: int = 0
+    max_twist_t_s: float = float("nan")
+    read_s: float = 0.0
+    compute_s: float = 0.0
+    write_s: float = 0.0
+
+    def add(self, t_s: np.ndarray, shape: Shape) -> None:
+        if self.rows == 0:
+            self.t_first_s = float(t_s[0])
+        self.t_last_s = float(t_s[-1])
+        self.rows += len(t_s)
+        g = shape.g_xyz_mm
+        self.g_min_mm = np.minimum(self.g_min_mm, g.min(axis=0))
+        self.g_max_mm = np.maximum(self.g_max_mm, g.max(axis=0))
+        self.max_abs_joint_deg = np.maximum(self.max_abs_joint_deg, np.abs(shape.joint_deg).max(axis=(0, 1)))
+        k, j = np.unravel_index(np.argmax(np.abs(shape.twist_deg)), shape.twist_deg.shape)
+        if abs(shape.twist_deg[k, j]) > abs(self.max_twist_deg) or self.max_twist_joint == 0:
+            self.max_twist_deg = float(shape.twist_deg[k, j])
+            self.max_twist_joint = int(j) + 1
+            self.max_twist_t_s = float(t_s[k])
+
+
+def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
+              progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 20000) -> ShapeStats:
+    """Stream ANGLES.csv through robot.shape into SHAPE.csv (written atomically), chunk by chunk.
+
+    progress(stage, done, total) is called after each chunk: stage "rows", rows done of the
+    reader's estimate of the total (None when it has none; the estimate may be low).
+    """
+    report = progress if progress is not None else (lambda stage, done, total: None)
+    if Path(output_path).resolve() == Path(angles_path).resolve():
+        raise ValueError(f"{output_path}: the output would overwrite the input")
+    stats = ShapeStats()
+    start = time.perf_counter()
+    with read_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out:
+        report("rows", 0, reader.rows_total_estimate)
+        writer = ShapeWriter(out, robot)
+        compute = robot.shape if reader.kind == "euler" else robot.shape_from_quaternion
+        chunks = iter(reader)
+        while True:
+            t0 = time.perf_counter()
+            chunk = next(chunks, None)
+            t1 = time.perf_counter()
+            stats.read_s += t1 - t0
+            if chunk is None:
+                break
+            try:
+                shape = compute(chunk.angles, threads=threads)
+            except ValueError as e:  # the reader checks cells; anything left is named by row here
+                raise CsvError(f"{angles_path}:{chunk.line[0]}-{chunk.line[-1]}: {e}") from None
+            stats.add(chunk.t_s, shape)
+            t2 = time.perf_counter()
+            stats.compute_s += t2 - t1
+            writer.write(chunk.t_s, shape)
+            stats.write_s += time.perf_counter() - t2
+            report("rows", stats.rows, reader.rows_total_estimate)
+        t0 = time.perf_counter()
+    stats.write_s += time.perf_counter() - t0  # flush, fsync and rename
+    stats.seconds = time.perf_counter() - start
+    return stats

@@ -1,0 +1,326 @@
+"""CSV input and output of the command line (formats: docs/formats.md).
+
+ANGLES.csv, read in chunks by ``read_angles``: a header line, then one row per frame.
+Columns ``t_s`` and, for every sensor i = 0..n (sensor i on platform Pi), either the WT901
+Euler angles ``si_roll_deg, si_pitch_deg, si_yaw_deg`` or, when those are absent, the unit
+quaternion ``si_qw, si_qx, si_qy, si_qz``. Columns may come in any order; other columns are
+ignored. Plain CSV: comma separated, no quoted fields; blank lines are skipped. Every cell
+must hold a finite number and every row as many cells as the header; the first bad cell is
+reported as ``FILE:LINE: column 'NAME' (column C): ...`` (LINE 1 is the header, C from 1).
+
+SHAPE.csv, written by ``ShapeWriter``: columns ``shape_columns(robot)``. Lengths (mm) and
+angles (degrees) have exactly 6 decimals (rounded as printf's %.6f); ``t_s`` has up to
+6 decimals (trailing zeros dropped, at least one kept).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Iterator
+
+import numpy as np
+
+from .. import _core
+from ..model import Robot, Shape
+
+EULER_SUFFIXES = ("roll_deg", "pitch_deg", "yaw_deg")
+QUATERNION_SUFFIXES = ("qw", "qx", "qy", "qz")
+_SENSOR_SUFFIXES = EULER_SUFFIXES + QUATERNION_SUFFIXES
+
+
+class CsvError(ValueError):
+    """A CSV file is invalid; the message names the file and, where there is one, line and column."""
+
+
+def euler_columns(robot: Robot) -> list[str]:
+    """Names of the Euler angle columns s0_roll_deg .. sN_yaw_deg, in sensor order."""
+    return [f"s{i}_{s}" for i in range(robot.sensor_count) for s in EULER_SUFFIXES]
+
+
+def quaternion_columns(robot: Robot) -> list[str]:
+    """Names of the quaternion columns s0_qw .. sN_qz, in sensor order."""
+    return [f"s{i}_{s}" for i in range(robot.sensor_count) for s in QUATERNION_SUFFIXES]
+
+
+def angles_header(robot: Robot) -> list[str]:
+    """The ANGLES.csv header of a robot with Euler columns: t_s, s0_roll_deg, ..., sN_yaw_deg."""
+    return ["t_s"] + euler_columns(robot)
+
+
+def _sensor_index(column: str) -> int | None:
+    """i for a column named si_<suffix> with a known sensor suffix, else None."""
+    head, _, suffix = column.partition("_")
+    if suffix in _SENSOR_SUFFIXES and len(head) > 1 and head[0] == "s" and head[1:].isdigit():
+        return int(head[1:])
+    return None
+
+
+def _cell_problem(cell: str) -> str | None:
+    """Why a cell is not a finite number like numpy reads it, or None."""
+    if not cell.strip():
+        return "is empty; a number is expected"
+    try:
+        value = float(cell)
+    except ValueError:
+        return "is not a number"
+    if not cell.isascii() or "_" in cell:  # Python's float() takes these, numpy does not
+        return "is not a number"
+    if value != value or value in (float("inf"), float("-inf")):
+        return "is not a finite number"
+    return None
+
+
+@dataclass(frozen=True)
+class AnglesChunk:
+    """Consecutive rows of an ANGLES.csv.
+
+    t_s     (k,)            times in seconds
+    angles  (k, n+1, 3)     roll, pitch, yaw degrees of sensors 0..n (kind "euler"), or
+            (k, n+1, 4)     w, x, y, z (kind "quaternion"); C-contiguous float64
+    line    (k,)            the 1-based line number of each row in the file
+    """
+
+    t_s: np.ndarray
+    angles: np.ndarray
+    line: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+class AnglesReader:
+    """An ANGLES.csv opened for reading in chunks of up to ``chunk_rows`` rows.
+
+    The header is checked on construction. Attributes: ``kind`` ("euler" or "quaternion"),
+    ``columns`` (the columns used: t_s then the sensor columns in sensor order),
+    ``rows_total_estimate`` (from the file size; for progress bars). Iterating yields
+    AnglesChunk objects; any bad cell raises CsvError. Use as a context manager or close().
+    """
+
+    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000):
+        if chunk_rows < 1:
+            raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+        self.path = str(path)
+        self.robot = robot
+        self.chunk_rows = int(chunk_rows)
+        try:
+            self._file: IO[str] = open(path, "r", encoding="utf-8-sig", errors="replace")
+        except FileNotFoundError:
+            raise CsvError(f"{self.path}: angles file not found") from None
+        except IsADirectoryError:
+            raise CsvError(f"{self.path}: is a directory, not a CSV file") from None
+        except OSError as e:
+            raise CsvError(f"{self.path}: cannot read: {e.strerror or e}") from None
+        try:
+            self._read_header()
+            self.rows_total_estimate = self._estimate_rows()
+        except BaseException:
+            self._file.close()
+            raise
+        self._next_line = 2
+        self._started = False
+
+    # ---- header ----
+
+    def _error(self, line: int | None, message: str) -> CsvError:
+        return CsvError(f"{self.path}:{line}: {message}" if line else f"{self.path}: {message}")
+
+    def _read_header(self) -> None:
+        header_line = self._file.readline()
+        expected = ",".join(angles_header(self.robot)[:4]) + ",..."
+        if not header_line:
+            raise self._error(None, f"empty file; expected a header line such as '{expected}'")
+        names = [name.strip().strip('"').strip() for name in header_line.rstrip("\r\n").split(",")]
+        if not any(names):
+            raise self._error(1, f"empty header line; expected a header such as '{expected}'")
+        self.header = names
+        index: dict[str, int] = {}
+        for c, name in enumerate(names):
+            if name and name in index:
+                raise self._error(1, f"column '{name}' appears twice (columns {index[name] + 1} and {c + 1})")
+            index.setdefault(name, c)
+
+        sensors_in_file = {i for i in map(_sensor_index, names) if i is not None}
+        need = self.robot.sensor_count
+        if sensors_in_file and max(sensors_in_file) + 1 != need:
+            top = max(sensors_in_file)
+            raise self._error(1, f"the file has columns for {top + 1} sensors (s0..s{top}) but robot "
+                                 f"'{self.robot.name}' with {self.robot.modules} modules needs "
+                                 f"{need} sensors (s0..s{need - 1})")
+        euler, quaternion = euler_columns(self.robot), quaternion_columns(self.robot)
+        if "t_s" not in index:
+            raise self._error(1, "missing column 't_s' (time in seconds)")
+        if all(name in index for name in euler):
+            self.kind, sensor_columns, width = "euler", euler, 3
+        elif all(name in index for name in quaternion):
+            self.kind, sensor_columns, width = "quaternion", quaternion, 4
+        else:
+            has_quaternion = any(name in index for name in quaternion)
+            has_euler = any(name in index for name in euler)
+            wanted = quaternion if has_quaternion and not has_euler else euler
+            missing = next(name for name in wanted if name not in index)
+            other = "" if wanted is quaternion else " (or the quaternion columns si_qw, si_qx, si_qy, si_qz of every sensor)"
+            raise self._error(1, f"missing column '{missing}'{other}")
+        self.columns = ["t_s"] + sensor_columns
+        self._usecols = [index[name] for name in self.columns]
+        self._width = width
+        self._commas = len(names) - 1
+
+    def _estimate_rows(self) -> int:
+        size = os.path.getsize(self.path)
+        with open(self.path, "rb") as f:
+            sample = f.read(1 << 16)
+        lines = sample.count(b"\n")
+        if len(sample) == size:
+            return max(0, lines - 1 + (0 if sample.endswith(b"\n") else 1))
+        return max(0, round(size * lines / len(sample)) - 1)
+
+    # ---- rows ----
+
+    def __iter__(self) -> Iterator[AnglesChunk]:
+        if self._started:
+            raise RuntimeError("an AnglesReader can be iterated only once")
+        self._started = True
+        while True:
+            lines = list(itertools.islice(self._file, self.chunk_rows))
+            if not lines:
+                return
+            first = self._next_line
+            self._next_line += len(lines)
+            chunk = self._parse(lines, first)
+            if len(chunk):
+                yield chunk
+
+    def _parse(self, lines: list[str], first: int) -> AnglesChunk:
+        line_numbers = np.arange(first, first + len(lines))
+        counts = [line.count(",") for line in lines]
+        if counts.count(self._commas) != len(lines):  # blank lines to skip, or a bad row
+            keep = [k for k, line in enumerate(lines) if line.strip()]
+            if any(counts[k] != self._commas for k in keep):
+                self._raise_first_problem(lines, first)
+            lines = [lines[k] for k in keep]
+            line_numbers = line_numbers[keep]
+            if not lines:
+                return AnglesChunk(np.empty(0), np.empty((0, self.robot.sensor_count, self._width)), line_numbers)
+        try:
+            table = np.loadtxt(lines, delimiter=",", usecols=self._usecols, dtype=np.float64,
+                               comments=None, quotechar=None, ndmin=2)
+        except ValueError as e:
+            self._raise_first_problem(lines, int(line_numbers[0]), line_numbers, str(e))
+        if not np.isfinite(table).all():
+            self._raise_first_problem(lines, int(line_numbers[0]), line_numbers)
+        t_s = np.ascontiguousarray(table[:, 0])
+        angles = np.ascontiguousarray(table[:, 1:]).reshape(len(table), self.robot.sensor_count, self._width)
+        if self.kind == "quaternion":
+            self._check_norms(angles, line_numbers)
+        return AnglesChunk(t_s, angles, line_numbers)
+
+    def _raise_first_problem(self, lines: list[str], first: int, line_numbers: np.ndarray | None = None,
+                             numpy_message: str = "") -> None:
+        """Find the first bad row or cell of a block in Python and raise CsvError for it."""
+        cells = self._commas + 1
+        for k, line in enumerate(lines):
+            number = first + k if line_numbers is None else int(line_numbers[k])
+            if not line.strip():
+                continue
+            parts = line.rstrip("\r\n").split(",")
+            if len(parts) < cells:
+                name = self.header[len(parts)] or "(unnamed)"
+                raise self._error(number, f"column '{name}' (column {len(parts) + 1}): missing; the row has "
+                                          f"{len(parts)} cells, the header {cells}")
+            if len(parts) > cells:
+                raise self._error(number, f"the row has {len(parts)} cells, the header {cells}")
+            for c in sorted(self._usecols):
+                problem = _cell_problem(parts[c])
+                if problem:
+                    raise self._error(number, f"column '{self.header[c]}' (column {c + 1}): "
+                                              f"{parts[c].strip()!r} {problem}")
+        lo = first if line_numbers is None else int(line_numbers[0])
+        hi = lo + len(lines) - 1 if line_numbers is None else int(line_numbers[-1])
+        raise self._error(None, f"lines {lo}-{hi}: {numpy_message or 'unreadable rows'}")
+
+    def _check_norms(self, wxyz: np.ndarray, line_numbers: np.ndarray) -> None:
+        tolerance = _core.QUATERNION_NORM_TOLERANCE
+        norm = np.sqrt(np.einsum("tsk,tsk->ts", wxyz, wxyz))
+        bad = np.abs(norm - 1.0) > tolerance
+        if bad.any():
+            k, i = np.argwhere(bad)[0]
+            raise self._error(int(line_numbers[k]), f"columns 's{i}_qw'..'s{i}_qz': quaternion of sensor {i} has "
+                                                    f"norm {norm[k, i]:.6g}; a unit quaternion (norm 1 +- "
+                                                    f"{tolerance}) is expected")
+
+    # ---- file ----
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "AnglesReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> AnglesReader:
+    """Open an ANGLES.csv for ``robot``: an iterable of AnglesChunk (see AnglesReader)."""
+    return AnglesReader(path, robot, chunk_rows)
+
+
+# ---- SHAPE.csv ----
+
+def shape_columns(robot: Robot) -> list[str]:
+    """The SHAPE.csv header: t_s, j1_x_deg, j1_y_deg, ..., then x,y,z mm and roll,pitch,yaw deg of P1..Pn and G."""
+    names = ["t_s"]
+    names += [f"j{j}_{axis}_deg" for j in range(1, robot.modules + 1) for axis in "xy"]
+    bodies = [f"p{j}" for j in range(1, robot.modules + 1)] + ["g"]
+    pose = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
+    names += [f"{body}_{p}" for body in bodies for p in pose]
+    return names
+
+
+def shape_table(t_s: np.ndarray, shape: Shape) -> np.ndarray:
+    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array."""
+    t_s = np.asarray(t_s, dtype=np.float64)
+    frames, n = len(t_s), shape.modules
+    if shape.frames != frames:
+        raise ValueError(f"t_s has {frames} values but the shape {shape.frames} frames")
+    table = np.empty((frames, 1 + 2 * n + 6 * (n + 1)))
+    table[:, 0] = t_s
+    table[:, 1 : 1 + 2 * n] = shape.joint_deg.reshape(frames, 2 * n)
+    poses = table[:, 1 + 2 * n :].reshape(frames, n + 1, 6)
+    poses[:, :, :3] = shape.xyz_mm
+    poses[:, :, 3:] = shape.rpy_deg
+    return table
+
+
+def format_csv_rows(values: np.ndarray, trim_first_column: bool = False, decimals: int = 6) -> bytes:
+    """CSV text of a (rows, columns) float array, every value fixed with 6 decimals.
+
+    Correctly rounded (C++ std::to_chars in the extension), except that -0.000000 is
+    written as 0.000000. With ``trim_first_column`` the first column drops trailing zero
+    decimals (keeping one).
+    """
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    if values.ndim != 2:
+        raise ValueError(f"values must be 2-D (rows, columns), got shape {values.shape}")
+    return _core.format_rows(values, decimals, trim_first_column)
+
+
+class ShapeWriter:
+    """Writes SHAPE.csv rows to a binary file: the header on construction, then ``write`` batches."""
+
+    def __init__(self, file: IO[bytes], robot: Robot):
+        self.file = file
+        self.robot = robot
+        self.rows = 0
+        file.write((",".join(shape_columns(robot)) + "\n").encode())
+
+    def write(self, t_s: np.ndarray, shape: Shape) -> None:
+        """Append the rows of a batch Shape (from robot.shape on T frames) with their times t_s (T,)."""
+        if shape.modules != self.robot.modules:
+            raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
+        self.file.write(format_csv_rows(shape_table(t_s, shape), trim_first_column=True))
+        self.rows += len(t_s)

@@ -1,0 +1,119 @@
+"""The run's recording: DIR/angles.csv and DIR/shape.csv written as the pipeline goes (docs/formats.md)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..io.csv import angles_header, format_csv_rows, shape_columns
+from ..model import Robot
+
+if TYPE_CHECKING:  # annotations only: the pipeline imports this module
+    from .pipeline import Result
+
+RECORD_FLUSH_S = 0.5  # a recording's rows reach the files at least this often
+
+
+class Recorder:
+    """Writes DIR/angles.csv and DIR/shape.csv (docs/formats.md) as the run goes.
+
+    Rows are buffered and written whole, at least every RECORD_FLUSH_S seconds, with one
+    unbuffered write per file: a run stopped in any way leaves files whose every row is
+    complete (a kill loses at most the last flush period); ``close`` writes the rest and
+    fsyncs. Frames with a missing sensor (never heard: no angles) are not recorded, stale
+    sensors are (their last angles, like ``snakesense convert``). The files must not
+    exist yet (FileExistsError).
+    """
+
+    def __init__(self, robot: Robot, directory: str | Path, flush_s: float = RECORD_FLUSH_S, rows: int = 256):
+        self.robot = robot
+        self.directory = Path(directory)
+        self.flush_s = flush_s
+        self.rows = 0               # rows written or buffered
+        self.skipped_missing = 0    # frames not recorded: a sensor never heard
+        n, b = robot.modules, robot.sensor_count
+        self._angles = np.empty((rows, 1 + 3 * b))
+        self._shape = np.empty((rows, 1 + 2 * n + 6 * b))
+        self._poses = self._shape[:, 1 + 2 * n:].reshape(rows, b, 6)
+        self._k = 0
+        self._last_flush = time.monotonic()
+        self.directory.mkdir(parents=True, exist_ok=True)
+        paths = (self.directory / "angles.csv", self.directory / "shape.csv")
+        for p in paths:
+            if p.exists():
+                raise FileExistsError(17, "a recording is already there (choose another directory)", str(p))
+        self._files: list[Any] = []
+        try:
+            for p, header in zip(paths, (angles_header(robot), shape_columns(robot))):
+                f = open(p, "xb", buffering=0)
+                self._files.append(f)
+                _write_all(f, (",".join(header) + "\n").encode())
+        except BaseException:
+            self._close_files()
+            raise
+        self.paths = paths
+
+    def on_result(self, result: Result) -> None:
+        frame, shape = result.frame, result.shape
+        if "missing" in frame.state:
+            self.skipped_missing += 1
+            return
+        k, n = self._k, self.robot.modules
+        a = self._angles[k]
+        a[0] = frame.t_s
+        a[1:] = frame.euler_deg.reshape(-1)
+        s = self._shape[k]
+        s[0] = frame.t_s
+        s[1:1 + 2 * n] = shape.joint_deg.reshape(-1)
+        self._poses[k, :, :3] = shape.xyz_mm
+        self._poses[k, :, 3:] = shape.rpy_deg
+        self._k = k + 1
+        self.rows += 1
+        if self._k == len(self._angles) or time.monotonic() - self._last_flush >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered rows (whole rows, one write per file)."""
+        k = self._k
+        if k and self._files:
+            _write_all(self._files[0], format_csv_rows(self._angles[:k], trim_first_column=True))
+            _write_all(self._files[1], format_csv_rows(self._shape[:k], trim_first_column=True))
+        self._k = 0
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self._files:
+            return
+        try:
+            self.flush()
+            for f in self._files:
+                os.fsync(f.fileno())
+        finally:
+            self._close_files()
+
+    def _close_files(self) -> None:
+        for f in self._files:
+            f.close()
+        self._files = []
+
+
+def _write_all(f: Any, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        written = f.write(view)
+        view = view[written:]
+
+
+def new_recording_dir(root: str | Path) -> Path:
+    """A fresh directory name root/rec-YYYYmmdd-HHMMSS (with -2, -3 ... if taken)."""
+    root = Path(root)
+    base = root / time.strftime("rec-%Y%m%d-%H%M%S")
+    path, k = base, 1
+    while path.exists():
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    return path

@@ -1,0 +1,563 @@
+"""The HTTP and WebSocket server of ``snakesense run``: the API of docs/api.md and the viewer.
+
+The server runs an asyncio loop (aiohttp) in its own thread, next to the pipeline in the
+main thread. The pipeline hands each Result to ``Server.on_result``; that serialises the
+frame to JSON once, in the pipeline's thread, and passes the bytes to the loop, which sends
+the same bytes to every WebSocket client. A client that cannot keep up gets the newest
+frame when it is ready again: frames in between are dropped (counted), never queued.
+
+Security: on a loopback bind (127.0.0.0/8, ::1, localhost) no token is needed, but the
+Host header must name a loopback address (no DNS rebinding). On any other bind, or when a
+token is given, every request (page, API, WebSocket) needs it: ``?token=``, a header
+``Authorization: Bearer TOKEN`` or the cookie the page gets when loaded with ``?token=``.
+A WebSocket whose Origin header does not match its Host is refused.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+import json
+import math
+import re
+import secrets
+import threading
+import time
+from concurrent.futures import Future
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+from urllib.parse import urlsplit
+
+import numpy as np
+from aiohttp import WSCloseCode, WSMsgType, web
+
+from .. import _core
+from ..model import Robot
+from .pipeline import Result, Window
+
+API_VERSION = 1
+STATIC_DIR = Path(__file__).resolve().parent / "static"
+COMMANDS = ("pause", "resume", "record", "calibrate")
+CONTROL_TIMEOUT_S = 5.0
+MAX_QUEUED_REPLIES = 64  # a client that sends commands and reads no replies is disconnected
+_NON_FINITE = re.compile(rb"-?Infinity|NaN")
+
+
+# ---- JSON documents ----
+
+def robot_description(robot: Robot, rate_hz: float, max_age_ms: float) -> dict:
+    """The /api/robot document."""
+    return {
+        "api_version": API_VERSION,
+        "name": robot.name,
+        "modules": robot.modules,
+        "d1_mm": list(robot.d1_mm),
+        "d2_mm": list(robot.d2_mm),
+        "joint_order": robot.joint_order,
+        "joint_limit_deg": robot.joint_limit_deg,
+        "tool": {"xyz_mm": list(robot.tool.xyz_mm), "rpy_deg": list(robot.tool.rpy_deg)},
+        "sensors": [{"platform": s.platform, "node": s.node, "port": s.port, "can_id": s.can_id,
+                     "rpy_deg": list(s.rpy_deg)} for s in robot.sensors],
+        "rate_hz": rate_hz,
+        "max_age_ms": max_age_ms,
+    }
+
+
+def frame_message(result: Result, paused: bool = False) -> dict:
+    """The /api/frame document (and WebSocket message) of one Result as a dict: the reference
+    definition of what FrameEncoder writes. NaN stays NaN here (``encode_frame`` writes null)."""
+    frame, shape = result.frame, result.shape
+    xyz = np.round(shape.xyz_mm, 6).tolist()
+    rpy = np.round(shape.rpy_deg, 6).tolist()
+    twist = [None] + np.round(shape.twist_deg, 6).tolist()
+    age = np.round(frame.age_ms, 6).tolist()
+    return {
+        "t_s": round(frame.t_s, 6),
+        "seq": frame.seq,
+        "joints_deg": np.round(shape.joint_deg, 6).tolist(),
+        "platforms": [{"xyz_mm": p, "rpy_deg": r} for p, r in zip(xyz[:-1], rpy[:-1])],
+        "g": {"xyz_mm": xyz[-1], "rpy_deg": rpy[-1]},
+        "sensors": [{"platform": i, "age_ms": a, "status": st, "twist_deg": tw}
+                    for i, (a, st, tw) in enumerate(zip(age, frame.state, twist))],
+        "latency_ms": round(result.latency_ms, 6),
+        "degraded": frame.degraded,
+        "paused": paused,
+        "recording": result.recording,
+    }
+
+
+def encode_frame(message: dict) -> bytes:
+    """Compact UTF-8 JSON of a frame message, NaN written as null (a frame has no free text)."""
+    data = json.dumps(message, separators=(",", ":")).encode()
+    if b"NaN" in data or b"Infinity" in data:
+        data = _NON_FINITE.sub(b"null", data)
+    return data
+
+
+class FrameEncoder:
+    """The JSON bytes of frame messages (the document of ``frame_message``), fast: the numbers
+    of a frame are formatted in one call of the core's formatter (6 decimals, correctly
+    rounded) into a template made once for the robot's size. About ten times faster than
+    json.dumps of the dict, which matters at 100 Hz in the pipeline's thread.
+    """
+
+    _STATUS = {"ok": b'"ok"', "stale": b'"stale"', "missing": b'"missing"'}
+
+    def __init__(self, modules: int):
+        n, b = modules, modules + 1
+        self.modules = n
+        # the numbers in template order: t_s, joints, poses of P1..Pn and G, then ages, twists, latency
+        self._values = np.empty((1, 1 + 2 * n + 6 * b + b + n + 1))
+        self._joints = self._values[0, 1:1 + 2 * n]
+        poses = self._values[0, 1 + 2 * n:1 + 2 * n + 6 * b].reshape(b, 6)
+        self._xyz, self._rpy = poses[:, :3], poses[:, 3:]
+        start = 1 + 2 * n + 6 * b
+        self._age = self._values[0, start:start + b]
+        self._twist = self._values[0, start + b:start + b + n]
+        self._numbers_before_sensors = start
+        pose = '{"xyz_mm":[%b,%b,%b],"rpy_deg":[%b,%b,%b]}'
+        sensors = ['{"platform":0,"age_ms":%b,"status":%b,"twist_deg":null}'] + [
+            f'{{"platform":{i},"age_ms":%b,"status":%b,"twist_deg":%b}}' for i in range(1, b)]
+        self._template = ('{"t_s":%b,"seq":%d,"joints_deg":[' + ",".join(["[%b,%b]"] * n) + '],"platforms":['
+                          + ",".join([pose] * n) + '],"g":' + pose + ',"sensors":[' + ",".join(sensors)
+                          + '],"latency_ms":%b,"degraded":%b,"paused":%b,"recording":%b}').encode()
+
+    def encode(self, result: Result) -> bytes:
+        """The frame message of ``result`` (``"paused": false``) as JSON bytes."""
+        frame, shape = result.frame, result.shape
+        v = self._values
+        v[0, 0] = frame.t_s
+        self._joints[:] = shape.joint_deg.reshape(-1)
+        self._xyz[:] = shape.xyz_mm
+        self._rpy[:] = shape.rpy_deg
+        self._age[:] = frame.age_ms
+        self._twist[:] = shape.twist_deg
+        v[0, -1] = result.latency_ms
+        line = _core.format_rows(v, 6, True)[:-1]
+        if b"n" in line:  # nan, -nan, inf, -inf: null
+            line = line.replace(b"-nan", b"null").replace(b"nan", b"null").replace(b"-inf", b"null") \
+                .replace(b"inf", b"null")
+        fields = line.split(b",")
+        k = self._numbers_before_sensors
+        args: list[Any] = [fields[0], frame.seq, *fields[1:k]]
+        ages, twists = fields[k:k + self.modules + 1], fields[k + self.modules + 1:-1]
+        status = self._STATUS
+        args += (ages[0], status[frame.state[0]])
+        for i in range(1, self.modules + 1):
+            args += (ages[i], status[frame.state[i]], twists[i - 1])
+        args += (fields[-1], b"true" if frame.degraded else b"false", b"false",
+                 b"true" if result.recording else b"false")
+        return self._template % tuple(args)
+
+
+def paused_copy(data: bytes) -> bytes:
+    """The same frame message with ``"paused": true``."""
+    return data.replace(b'"paused":false', b'"paused":true', 1)
+
+
+def _encode(obj: Any) -> bytes:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _finite_or_none(x: float) -> float | None:
+    return None if x != x or x in (math.inf, -math.inf) else round(x, 4)
+
+
+# ---- addresses ----
+
+def is_loopback(host: str) -> bool:
+    """True for localhost and loopback addresses (127.0.0.0/8, ::1), with or without brackets."""
+    host = host.strip().strip("[]").lower()
+    if host == "localhost" or host.endswith(".localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _url_host(host: str) -> str:
+    if host in ("", "0.0.0.0", "::"):
+        return "127.0.0.1" if host != "::" else "[::1]"
+    return f"[{host}]" if ":" in host and not host.startswith("[") else host
+
+
+def _host_name(host_header: str) -> str:
+    """The name part of a Host header ("[::1]:8080" -> "::1", "a:80" -> "a")."""
+    if host_header.startswith("["):
+        return host_header[1:].partition("]")[0]
+    return host_header.rpartition(":")[0] if host_header.count(":") == 1 else host_header
+
+
+# ---- the server ----
+
+@dataclass(slots=True)
+class _Item:
+    data: bytes         # the JSON bytes sent to every client
+    latency_ms: float   # arrival -> result ready
+    ready_s: float      # time.monotonic() at result ready
+
+
+class _Client:
+    """One WebSocket: the newest frame not sent yet (one slot) and its replies (a short queue)."""
+
+    def __init__(self, ws: web.WebSocketResponse):
+        self.ws = ws
+        self.item: _Item | None = None
+        self.replies: list[bytes] = []
+        self.wake = asyncio.Event()
+        self.sent = 0
+        self.dropped = 0
+
+    def offer(self, item: _Item) -> None:
+        if self.item is not None:
+            self.dropped += 1
+        self.item = item
+        self.wake.set()
+
+    def reply(self, data: bytes) -> bool:
+        if len(self.replies) >= MAX_QUEUED_REPLIES:
+            return False
+        self.replies.append(data)
+        self.wake.set()
+        return True
+
+
+class Server:
+    """The API and viewer server (module docstring), a pipeline output.
+
+    token: None for the default (a random token on a non-loopback bind, none on loopback);
+    a string to require that token on any bind. control: called in the loop's thread with a
+    command dict ({"cmd": "record", "on": true}), returns a concurrent Future of the reply
+    (Pipeline.submit). status: returns extra fields for /api/status (the pipeline's figures).
+    """
+
+    def __init__(self, robot: Robot, *, host: str = "127.0.0.1", port: int = 8080, rate_hz: float = 100.0,
+                 max_age_ms: float = 50.0, token: str | None = None, static_dir: str | Path | None = None,
+                 control: Callable[[dict], Future] | None = None,
+                 status: Callable[[], dict] | None = None) -> None:
+        self.robot = robot
+        self.host = host
+        self.port = port
+        self.loopback = is_loopback(host)
+        self.token = token if token is not None else (None if self.loopback else secrets.token_urlsafe(24))
+        self.static_dir = Path(static_dir) if static_dir is not None else STATIC_DIR
+        self.control = control
+        self.status = status
+        self.paused = False
+        self.send_latency_ms = Window()
+        self.frames_published = 0
+        self.frames_sent = 0
+        self.frames_dropped = 0  # to slow clients, all clients together
+        self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
+        self._encoder = FrameEncoder(robot.modules)
+        self._cookie = f"snakesense-token-{port}"
+        self._clients: set[_Client] = set()
+        self._latest: _Item | None = None
+        self._pending: _Item | None = None
+        self._wake_scheduled = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._runner: web.AppRunner | None = None
+
+    # ---- addresses ----
+
+    @property
+    def base_url(self) -> str:
+        return f"http://{_url_host(self.host)}:{self.port}/"
+
+    @property
+    def url(self) -> str:
+        """The page's address, with the token when one is needed."""
+        return self.base_url + (f"?token={self.token}" if self.token else "")
+
+    # ---- life ----
+
+    def start(self, timeout_s: float = 10.0) -> None:
+        """Start the loop thread and listen; OSError if the address cannot be bound."""
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        self._thread = threading.Thread(target=loop.run_forever, name="snakesense-server", daemon=True)
+        self._thread.start()
+        try:
+            asyncio.run_coroutine_threadsafe(self._start(), loop).result(timeout_s)
+        except BaseException:
+            self._stop_loop()
+            raise
+        self._cookie = f"snakesense-token-{self.port}"
+
+    async def _start(self) -> None:
+        app = self.make_app()
+        runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0)
+        await runner.setup()
+        site = web.TCPSite(runner, self.host, self.port)
+        try:
+            await site.start()
+        except OSError as e:
+            await runner.cleanup()
+            raise OSError(e.errno, f"cannot listen on {self.host}:{self.port}: {e.strerror or e}") from None
+        self._runner = runner
+        server = getattr(site, "_server", None)
+        if server is not None and server.sockets:
+            self.port = server.sockets[0].getsockname()[1]
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Close every WebSocket (1001 going away), stop listening and end the thread."""
+        loop = self._loop
+        if loop is None:
+            return
+        if self._runner is not None and loop.is_running():
+            try:
+                asyncio.run_coroutine_threadsafe(self._runner.cleanup(), loop).result(timeout_s)
+            except Exception:  # noqa: BLE001 - shutting down: the thread is stopped below anyway
+                pass
+        self._runner = None
+        self._stop_loop()
+
+    def _stop_loop(self) -> None:
+        loop, self._loop = self._loop, None
+        if loop is None:
+            return
+        loop.call_soon_threadsafe(loop.stop)
+        if self._thread is not None:
+            self._thread.join(5.0)
+        if not loop.is_running():
+            loop.close()
+
+    def __enter__(self) -> "Server":
+        self.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # ---- the pipeline's side (its thread) ----
+
+    def on_result(self, result: Result) -> None:
+        """Serialise the frame once and hand it to the loop (at most one wake-up pending)."""
+        loop = self._loop
+        if loop is None:
+            return
+        self._pending = _Item(self._encoder.encode(result), result.latency_ms, result.ready_s)
+        if not self._wake_scheduled:
+            self._wake_scheduled = True
+            try:
+                loop.call_soon_threadsafe(self._deliver)
+            except RuntimeError:  # the loop was closed meanwhile
+                pass
+
+    # ---- the loop's side ----
+
+    def _deliver(self) -> None:
+        self._wake_scheduled = False
+        item, self._pending = self._pending, None
+        if item is None or self.paused:
+            return
+        self.frames_published += 1
+        self._latest = item
+        for client in self._clients:
+            client.offer(item)
+
+    def make_app(self) -> web.Application:
+        app = web.Application(middlewares=[self._guard])
+        app.router.add_get("/", self._page)
+        app.router.add_get("/index.html", self._page)
+        app.router.add_get("/api/robot", self._api_robot)
+        app.router.add_get("/api/frame", self._api_frame)
+        app.router.add_get("/api/status", self._api_status)
+        app.router.add_get("/ws", self._ws)
+        app.router.add_get("/{path:.+}", self._static)
+        app.on_shutdown.append(self._on_shutdown)
+        return app
+
+    async def _on_shutdown(self, app: web.Application) -> None:
+        for client in list(self._clients):
+            await client.ws.close(code=WSCloseCode.GOING_AWAY, message=b"server shutdown")
+
+    # ---- access ----
+
+    def _presented_token(self, request: web.Request) -> tuple[str | None, str]:
+        """(token, where) from the query, the Authorization header or the cookie."""
+        if "token" in request.query:
+            return request.query["token"], "query"
+        auth = request.headers.get("Authorization", "")
+        if auth[:7].lower() == "bearer ":
+            return auth[7:].strip(), "header"
+        cookie = request.cookies.get(self._cookie)
+        if cookie is not None:
+            return cookie, "cookie"
+        return None, ""
+
+    @web.middleware
+    async def _guard(self, request: web.Request, handler: Callable) -> web.StreamResponse:
+        api = request.path.startswith("/api/") or request.path == "/ws"
+        host = request.headers.get("Host")
+        if self.loopback and host is not None and not is_loopback(_host_name(host)):
+            return _refuse(403, f"host {host!r} is not allowed: this server answers on its loopback "
+                                "address only", api)
+        if self.token is not None:
+            token, where = self._presented_token(request)
+            if token is None:
+                return _refuse(401, "a token is needed: open the address printed at start "
+                                    "(?token=...) or send Authorization: Bearer TOKEN", api)
+            if not secrets.compare_digest(token.encode(), self.token.encode()):
+                return _refuse(403, "wrong token", api)
+            response = await handler(request)
+            if where == "query" and not api and not response.prepared:
+                response.set_cookie(self._cookie, self.token, httponly=True, samesite="Strict", path="/")
+            return response
+        return await handler(request)
+
+    # ---- pages and API ----
+
+    async def _page(self, request: web.Request) -> web.StreamResponse:
+        index = self.static_dir / "index.html"
+        if index.is_file():
+            return web.FileResponse(index, headers={"Cache-Control": "no-cache"})
+        return web.Response(text=FALLBACK_PAGE, content_type="text/html", headers={"Cache-Control": "no-cache"})
+
+    async def _static(self, request: web.Request) -> web.StreamResponse:
+        root = self.static_dir.resolve()
+        try:
+            path = (root / request.match_info["path"]).resolve()
+        except (OSError, ValueError):
+            raise web.HTTPNotFound() from None
+        if not path.is_relative_to(root) or not path.is_file():
+            raise web.HTTPNotFound()
+        return web.FileResponse(path, headers={"Cache-Control": "no-cache"})
+
+    async def _api_robot(self, request: web.Request) -> web.Response:
+        return web.Response(body=self._robot_json, content_type="application/json",
+                            headers={"Cache-Control": "no-store"})
+
+    async def _api_frame(self, request: web.Request) -> web.Response:
+        item = self._latest
+        if item is None:
+            return web.json_response({"error": "no frame yet"}, status=503, headers={"Cache-Control": "no-store"})
+        return web.Response(body=item.data, content_type="application/json", headers={"Cache-Control": "no-store"})
+
+    async def _api_status(self, request: web.Request) -> web.Response:
+        p50, p99 = self.send_latency_ms.percentiles()
+        doc: dict[str, Any] = {
+            "api_version": API_VERSION,
+            "clients": len(self._clients),
+            "paused": self.paused,
+            "frames_published": self.frames_published,
+            "frames_sent": self.frames_sent,
+            "frames_dropped": self.frames_dropped + sum(c.dropped for c in self._clients),
+            "send_latency_ms": {"p50": _finite_or_none(p50), "p99": _finite_or_none(p99),
+                                "samples": self.send_latency_ms.count},
+        }
+        if self.status is not None:
+            doc.update(self.status())
+        return web.Response(body=_encode(doc), content_type="application/json", headers={"Cache-Control": "no-store"})
+
+    # ---- WebSocket ----
+
+    async def _ws(self, request: web.Request) -> web.StreamResponse:
+        origin = request.headers.get("Origin")
+        if origin is not None and origin != "null":
+            if urlsplit(origin).netloc.lower() != request.headers.get("Host", "").lower():
+                return _refuse(403, f"origin {origin!r} does not match host "
+                                    f"{request.headers.get('Host', '')!r}", True)
+        elif origin == "null":
+            return _refuse(403, "origin 'null' is not allowed", True)
+        ws = web.WebSocketResponse(compress=False, heartbeat=20.0, max_msg_size=1 << 16)
+        await ws.prepare(request)
+        client = _Client(ws)
+        self._clients.add(client)
+        sender = asyncio.get_running_loop().create_task(self._send_loop(client))
+        if self._latest is not None:
+            client.offer(self._latest)
+        try:
+            async for msg in ws:
+                if msg.type == WSMsgType.TEXT:
+                    reply = await self._command(msg.data)
+                else:
+                    reply = {"reply": None, "ok": False, "error": "control messages are JSON text"}
+                if not client.reply(_encode(reply)):
+                    await ws.close(code=WSCloseCode.POLICY_VIOLATION, message=b"replies not read")
+                    break
+        finally:
+            self._clients.discard(client)
+            self.frames_dropped += client.dropped
+            sender.cancel()
+        return ws
+
+    async def _send_loop(self, client: _Client) -> None:
+        ws = client.ws
+        try:
+            while not ws.closed:
+                await client.wake.wait()
+                client.wake.clear()
+                while client.replies:
+                    await ws.send_frame(client.replies.pop(0), WSMsgType.TEXT)
+                item, client.item = client.item, None
+                if item is None:
+                    continue
+                await ws.send_frame(item.data, WSMsgType.TEXT)
+                self.send_latency_ms.add(item.latency_ms + (time.monotonic() - item.ready_s) * 1000.0)
+                client.sent += 1
+                self.frames_sent += 1
+        except (ConnectionError, RuntimeError):  # the client went away
+            pass
+
+    async def _command(self, text: str) -> dict:
+        try:
+            command = json.loads(text)
+        except ValueError as e:
+            return {"reply": None, "ok": False, "error": f"not JSON: {e}"}
+        if not isinstance(command, dict) or not isinstance(command.get("cmd"), str):
+            return {"reply": None, "ok": False, "error": 'a control message is {"cmd": NAME, ...}'}
+        name = command["cmd"]
+        if name == "pause":
+            self._set_paused(True)
+            return {"reply": name, "ok": True, "paused": True}
+        if name == "resume":
+            self._set_paused(False)
+            return {"reply": name, "ok": True, "paused": False}
+        if name == "calibrate":
+            return {"reply": name, "ok": False, "error": "calibration is not available yet"}
+        if name == "record":
+            if not isinstance(command.get("on"), bool):
+                return {"reply": name, "ok": False, "error": 'record needs "on": true or false'}
+            if self.control is None:
+                return {"reply": name, "ok": False, "error": "recording is not available"}
+            try:
+                reply = await asyncio.wait_for(asyncio.wrap_future(self.control({"cmd": name, "on": command["on"]})),
+                                               CONTROL_TIMEOUT_S)
+            except asyncio.TimeoutError:
+                return {"reply": name, "ok": False, "error": "the pipeline did not answer in time"}
+            return {"reply": name, **reply}
+        return {"reply": name, "ok": False, "error": f"unknown command {name!r}; known: {', '.join(COMMANDS)}"}
+
+    def _set_paused(self, paused: bool) -> None:
+        if paused == self.paused:
+            return
+        self.paused = paused
+        if paused and self._latest is not None:  # everyone sees the frozen frame, marked paused
+            self._latest = _Item(paused_copy(self._latest.data), self._latest.latency_ms, self._latest.ready_s)
+            for client in self._clients:
+                client.offer(self._latest)
+
+
+def _refuse(status: int, text: str, api: bool) -> web.Response:
+    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+    if api:
+        return web.json_response({"error": text}, status=status, headers=headers)
+    return web.Response(status=status, text=text + "\n", headers=headers)
+
+
+FALLBACK_PAGE = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>snakesense</title></head>
+<body style="font-family: sans-serif; max-width: 40em; margin: 2em auto">
+<h1>snakesense</h1>
+<p>The server is running, but the 3D viewer is not built into this installation
+(<code>src/snakesense/live/static/</code> is missing). Build it from a source checkout:</p>
+<pre>cd web &amp;&amp; npm ci &amp;&amp; npm run build</pre>
+<p>(or the Makefile's viewer target), then reload this page. Meanwhile the API works:
+<a href="api/robot">/api/robot</a>, <a href="api/frame">/api/frame</a>,
+<a href="api/status">/api/status</a>, and the WebSocket <code>/ws</code> (docs/api.md).</p>
+</body></html>
+"""

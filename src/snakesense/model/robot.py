@@ -1,0 +1,224 @@
+"""Robot model: the description and the shape-sensing calls (robot files: snakesense.model.robotfile).
+
+Conventions (frames, Euler order, joint orders, units) are in docs/conventions.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import _core
+from . import robotfile
+from .parts import JOINT_ORDERS, RobotFileError, Sensor, Tool
+from .urdf import urdf_from_robot
+
+
+class Shape:
+    """Results of the pipeline for one frame or T frames, as numpy views of one buffer.
+
+    Bodies are P1..Pn then G (n + 1 of them); poses are in P0's frame.
+    For a single frame the leading T axis is absent.
+
+    joint_deg      (T, n, 2)       theta_x, theta_y of joints 1..n, degrees
+    twist_deg      (T, n)          residual twist per joint, degrees (0 for ``forward``)
+    xyz_mm         (T, n+1, 3)     body positions, mm
+    p0_from_body   (T, n+1, 3, 3)  body orientations as rotation matrices
+    rpy_deg        (T, n+1, 3)     body orientations as ZYX Euler roll, pitch, yaw, degrees
+    """
+
+    __slots__ = ("_storage", "buffer", "frames", "modules", "joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg")
+
+    def __init__(self, modules: int, frames: int | None = None):
+        n, b = modules, modules + 1
+        t = 1 if frames is None else int(frames)
+        if t < 0:
+            raise ValueError(f"frames must be >= 0, got {frames}")
+        lead = () if frames is None else (t,)
+        self.modules = n
+        self.frames = frames
+        self._storage = _core.ShapeBuffer(n, -1 if frames is None else t)
+        self.buffer = self._storage.array
+        sizes = [2 * n, n, 3 * b, 9 * b, 3 * b]
+        shapes = [(n, 2), (n,), (b, 3), (b, 3, 3), (b, 3)]
+        views, start = [], 0
+        for size, shape in zip(sizes, shapes):
+            views.append(self.buffer[start : start + t * size].reshape(lead + shape))
+            start += t * size
+        self.joint_deg, self.twist_deg, self.xyz_mm, self.p0_from_body, self.rpy_deg = views
+
+    # Convenience views of platforms P1..Pn and of G.
+    @property
+    def platform_xyz_mm(self) -> np.ndarray:
+        return self.xyz_mm[..., :-1, :]
+
+    @property
+    def platform_rpy_deg(self) -> np.ndarray:
+        return self.rpy_deg[..., :-1, :]
+
+    @property
+    def g_xyz_mm(self) -> np.ndarray:
+        return self.xyz_mm[..., -1, :]
+
+    @property
+    def g_rpy_deg(self) -> np.ndarray:
+        return self.rpy_deg[..., -1, :]
+
+    @property
+    def p0_from_g(self) -> np.ndarray:
+        return self.p0_from_body[..., -1, :, :]
+
+    def __repr__(self) -> str:
+        frames = "1 frame" if self.frames is None else f"{self.frames} frames"
+        return f"<Shape of {self.modules} modules, {frames}>"
+
+
+def _as_input(x: Any) -> np.ndarray:
+    # Fast path for what a 100 Hz loop passes: a C-contiguous float64 array.
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A hyper-redundant robot of ``modules`` 2-DoF modules in series.
+
+    d1_mm, d2_mm: one length for all modules or one per module (lower platform to
+    U-joint centre, U-joint centre to upper platform). joint_order: "yx" means the
+    joint rotation is Ry(theta_y) * Rx(theta_x), "xy" means Rx(theta_x) * Ry(theta_y).
+    """
+
+    modules: int
+    d1_mm: Sequence[float] | float = 25.0
+    d2_mm: Sequence[float] | float = 25.0
+    joint_order: str = "yx"
+    tool: Tool = field(default_factory=Tool)
+    name: str = "robot"
+    joint_limit_deg: float = 90.0
+    sensors: tuple[Sensor, ...] = ()  # default: sensor i is CAN node i on platform Pi, mounted square
+    _kin: Any = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.modules, bool) or not isinstance(self.modules, int) or not 1 <= self.modules <= _core.MAX_MODULES:
+            raise ValueError(f"modules must be an integer in 1..{_core.MAX_MODULES}, got {self.modules!r}")
+        if self.joint_order not in JOINT_ORDERS:
+            raise ValueError(f'joint_order must be "yx" or "xy", got {self.joint_order!r}')
+        for key in ("d1_mm", "d2_mm"):
+            value = getattr(self, key)
+            lengths = [float(value)] * self.modules if np.isscalar(value) else [float(v) for v in value]
+            if len(lengths) != self.modules:
+                raise ValueError(f"{key} must be one number or {self.modules} numbers, got {len(lengths)}")
+            for j, v in enumerate(lengths, 1):
+                if not math.isfinite(v) or v < 0:
+                    raise ValueError(f"{key} of module {j} must be a finite length >= 0 mm, got {v}")
+            object.__setattr__(self, key, tuple(lengths))
+        tool = Tool(tuple(float(v) for v in self.tool.xyz_mm), tuple(float(v) for v in self.tool.rpy_deg))
+        for key in ("xyz_mm", "rpy_deg"):
+            v = getattr(tool, key)
+            if len(v) != 3 or not all(math.isfinite(c) for c in v):
+                raise ValueError(f"tool.{key} must be 3 finite numbers, got {v}")
+        if not (math.isfinite(self.joint_limit_deg) and 0 < self.joint_limit_deg <= 180):
+            raise ValueError(f"joint_limit_deg must be in (0, 180], got {self.joint_limit_deg}")
+        object.__setattr__(self, "tool", tool)
+        sensors = tuple(self.sensors) or tuple(Sensor(i, node=i) for i in range(self.modules + 1))
+        platforms = sorted(s.platform for s in sensors)
+        if platforms != list(range(self.modules + 1)):
+            raise ValueError(f"sensors must name each platform 0..{self.modules} once, got platforms {platforms}")
+        sensors = tuple(sorted((Sensor(s.platform, s.node, s.port, s.can_id, tuple(float(v) for v in s.rpy_deg))
+                                for s in sensors), key=lambda s: s.platform))
+        for s in sensors:
+            if len(s.rpy_deg) != 3 or not all(math.isfinite(v) for v in s.rpy_deg):
+                raise ValueError(f"sensor on platform {s.platform}: rpy_deg must be 3 finite numbers, got {s.rpy_deg}")
+        object.__setattr__(self, "sensors", sensors)
+        kin = _core.Kinematics(self.modules, self.joint_order, list(self.d1_mm), list(self.d2_mm),
+                               list(tool.xyz_mm), list(tool.rpy_deg))
+        for s in sensors:
+            kin.set_mounting(s.platform, list(s.rpy_deg))
+        object.__setattr__(self, "_kin", kin)
+
+    # ---- construction ----
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Robot":
+        """Load a robot description (format: docs/formats.md). Errors name the file and key."""
+        kwargs, source = robotfile.read_robot_file(path)
+        return cls._from_file(kwargs, source)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "<dict>") -> "Robot":
+        """A Robot from the parsed contents of a robot file; ``source`` names it in errors."""
+        return cls._from_file(robotfile.robot_arguments(data, source), source)
+
+    @classmethod
+    def _from_file(cls, kwargs: dict, source: str) -> "Robot":
+        try:
+            return cls(**kwargs)
+        except ValueError as e:  # what only the whole robot can check (e.g. a sensor's mounting)
+            raise RobotFileError(f"{source}: {e}") from None
+
+    @property
+    def sensor_count(self) -> int:
+        """Number of IMUs: one per platform P0..Pn."""
+        return self.modules + 1
+
+    # ---- the pipeline ----
+
+    def empty_shape(self, frames: int | None = None) -> Shape:
+        """A result buffer for one frame (``frames=None``) or ``frames`` frames, for ``out=``."""
+        return Shape(self.modules, frames)
+
+    def _run(self, method: Any, x: Any, frame_ndim: int, out: Shape | None, threads: int) -> Shape:
+        # The 100 Hz path: a float64 C-contiguous array and a Shape from empty_shape();
+        # the core checks both and raises ValueError naming the expected shape.
+        if out is None:
+            x = _as_input(x)
+            out = Shape(self.modules, x.shape[0] if x.ndim == frame_ndim + 1 else None)
+        elif not isinstance(out, Shape):
+            raise TypeError(f"out must be a Shape from robot.empty_shape(), got {type(out).__name__}")
+        try:
+            method(x, out._storage, threads)
+        except TypeError:
+            if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
+                raise
+            method(_as_input(x), out._storage, threads)
+        return out
+
+    def shape(self, euler_deg: Any, out: Shape | None = None, threads: int = 0) -> Shape:
+        """Sensor Euler angles -> joint angles, twists and poses of P1..Pn and G.
+
+        euler_deg: (n+1, 3) or (T, n+1, 3), WT901 roll, pitch, yaw of platforms P0..Pn, degrees.
+        out: a buffer from ``empty_shape()`` to fill in place (no allocation).
+        threads: worker threads for a batch (0: all cores; a single frame always runs on the caller's).
+        """
+        if out is not None:  # the 100 Hz path: straight into the core, which checks shapes
+            try:
+                self._kin.shape_euler(euler_deg, out._storage, threads)
+                return out
+            except (TypeError, AttributeError):
+                pass  # not a float64 array or not a Shape: convert or explain below
+        return self._run(self._kin.shape_euler, euler_deg, 2, out, threads)
+
+    def shape_from_quaternion(self, wxyz: Any, out: Shape | None = None, threads: int = 0) -> Shape:
+        """As ``shape`` with unit quaternions (w, x, y, z) of shape (n+1, 4) or (T, n+1, 4)."""
+        return self._run(self._kin.shape_quaternion, wxyz, 2, out, threads)
+
+    def shape_from_matrix(self, world_from_platform: Any, out: Shape | None = None, threads: int = 0) -> Shape:
+        """As ``shape`` with rotation matrices world_from_Pi of shape (n+1, 3, 3) or (T, n+1, 3, 3)."""
+        return self._run(self._kin.shape_matrix, world_from_platform, 3, out, threads)
+
+    def joint_angles(self, euler_deg: Any) -> np.ndarray:
+        """Joint angles (n, 2) or (T, n, 2) [theta_x, theta_y] in degrees from sensor Euler angles."""
+        return self.shape(euler_deg).joint_deg
+
+    def forward(self, joint_deg: Any, out: Shape | None = None, threads: int = 0) -> Shape:
+        """Forward kinematics: joint angles (n, 2) or (T, n, 2) [theta_x, theta_y] deg -> poses."""
+        return self._run(self._kin.forward, joint_deg, 2, out, threads)
+
+    def to_urdf(self) -> str:
+        """The robot as URDF text (see snakesense.model.urdf)."""
+        return urdf_from_robot(self)

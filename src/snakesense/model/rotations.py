@@ -1,0 +1,56 @@
+"""Rotation conversions in numpy, in the conventions of docs/conventions.md (WT901 Euler angles
+R = Rz(yaw) Ry(pitch) Rx(roll), body to world, degrees; quaternions w, x, y, z).
+
+Vectorised over any leading axes; independent of the C core (the numpy reference pipeline,
+snakesense.estimators.reference, and the tests build on them).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def matrix_from_euler_deg(rpy_deg: np.ndarray) -> np.ndarray:
+    """(..., 3) roll, pitch, yaw degrees -> (..., 3, 3) Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
+    a, b, g = np.moveaxis(np.radians(rpy_deg), -1, 0)
+    ca, sa, cb, sb, cg, sg = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(g), np.sin(g)
+    m = np.empty(np.shape(a) + (3, 3))
+    m[..., 0, 0] = cg * cb
+    m[..., 0, 1] = cg * sb * sa - sg * ca
+    m[..., 0, 2] = cg * sb * ca + sg * sa
+    m[..., 1, 0] = sg * cb
+    m[..., 1, 1] = sg * sb * sa + cg * ca
+    m[..., 1, 2] = sg * sb * ca - cg * sa
+    m[..., 2, 0] = -sb
+    m[..., 2, 1] = cb * sa
+    m[..., 2, 2] = cb * ca
+    return m
+
+
+def euler_deg_from_matrix(m: np.ndarray, gimbal_epsilon: float = 1e-12) -> np.ndarray:
+    """(..., 3, 3) -> (..., 3) ZYX roll, pitch, yaw degrees; roll = 0 at gimbal lock."""
+    cos_pitch = np.hypot(m[..., 0, 0], m[..., 1, 0])
+    locked = cos_pitch <= gimbal_epsilon
+    roll = np.where(locked, 0.0, np.arctan2(m[..., 2, 1], m[..., 2, 2]))
+    yaw = np.where(locked, np.arctan2(-m[..., 0, 1], m[..., 1, 1]), np.arctan2(m[..., 1, 0], m[..., 0, 0]))
+    pitch = np.arctan2(-m[..., 2, 0], cos_pitch)
+    rpy = np.degrees(np.stack([roll, pitch, yaw], axis=-1))
+    rpy[..., [0, 2]] = np.where(rpy[..., [0, 2]] <= -180.0, rpy[..., [0, 2]] + 360.0, rpy[..., [0, 2]])
+    return rpy  # roll, yaw in (-180, 180]
+
+
+def matrix_from_quaternion(wxyz: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions w, x, y, z (normalised here) -> (..., 3, 3)."""
+    q = wxyz / np.linalg.norm(wxyz, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    m = np.empty(np.shape(w) + (3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - w * z)
+    m[..., 0, 2] = 2 * (x * z + w * y)
+    m[..., 1, 0] = 2 * (x * y + w * z)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - w * x)
+    m[..., 2, 0] = 2 * (x * z - w * y)
+    m[..., 2, 1] = 2 * (y * z + w * x)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m

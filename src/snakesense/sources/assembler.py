@@ -1,0 +1,238 @@
+"""Frames of all n+1 sensor orientations at the pipeline's rate, from asynchronous samples.
+
+    robot = snakesense.Robot.from_toml("robot.toml")
+    with open_source("can:socketcan:can0", robot) as source:
+        for frame in frames(source, FrameAssembler(robot, rate_hz=100)):
+            if not frame.degraded:
+                shape = robot.shape(frame.euler_deg)
+
+Each frame holds every sensor's latest orientation and its age. A sensor whose latest
+orientation is older than ``max_age_ms``, or whose node reports the sensor-timeout status
+bit, is "stale": its last angles are still given, flagged; a sensor never heard from is
+"missing" (angles NaN). A sample with STATUS_SENSOR_TIMEOUT is a node's timeout frame
+(firmware/node/README.md): it sets the status only; its zero angles and repeated counter
+are not a measurement. Gaps in the snakesense CAN sample counter (uint8, wrapping at 256)
+of the Euler frames are counted as drops per sensor; a repeated counter is a duplicate,
+not a drop (a gap of more than 255 samples cannot be seen in the counter).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from ..model import Robot
+from ..model.rotations import euler_deg_from_matrix, matrix_from_quaternion
+from .base import STATUS_CHECKSUM_ERRORS, STATUS_SENSOR_TIMEOUT, Sample, Source
+
+DEFAULT_MAX_AGE_MS = 50.0
+STATES = ("ok", "stale", "missing")
+_RATE_WINDOW_S = 0.5  # sample rates are counted over the last 0.5 .. 1 s
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSummary:
+    """Health of one sensor at a frame.
+
+    samples: orientation samples received; rate_hz: orientation samples per second over the
+    last 0.5 to 1 s (NaN until then, and for a sensor never heard); drops / duplicates: counter gaps / repeats;
+    checksum_flagged: samples whose status had STATUS_CHECKSUM_ERRORS; status: the latest
+    status flags.
+    """
+
+    platform: int
+    state: str
+    age_ms: float
+    samples: int
+    rate_hz: float
+    drops: int
+    duplicates: int
+    checksum_flagged: int
+    status: int
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """All n+1 sensor orientations at one tick.
+
+    t_s        the frame's time on the source's clock
+    seq        0, 1, 2, ... in the order built
+    euler_deg  (n+1, 3) float64 roll, pitch, yaw of sensors P0..Pn (quaternions converted),
+               NaN for a missing sensor
+    age_ms     (n+1,) time since each sensor's latest orientation, NaN if missing
+    state      per sensor: "ok", "stale" or "missing"
+    drops      (n+1,) int64 counter gaps so far, per sensor
+    status     (n+1,) uint8 latest status flags per sensor (sources.STATUS_*)
+    degraded   True when any sensor is not "ok"
+    sensors    a SensorSummary per sensor
+    """
+
+    t_s: float
+    seq: int
+    euler_deg: np.ndarray
+    age_ms: np.ndarray
+    state: tuple[str, ...]
+    drops: np.ndarray
+    status: np.ndarray
+    degraded: bool
+    sensors: tuple[SensorSummary, ...]
+
+
+class FrameAssembler:
+    """Keeps each sensor's latest sample and builds Frames from them (``add``, then ``frame``).
+
+    rate_hz: the pipeline's frame rate (used by ``frames``); max_age_ms: a sensor whose
+    latest orientation is older than this is stale. Also kept, for estimators: the latest
+    angular rate (``gyro_dps``) and acceleration (``accel_g``) per sensor, NaN until heard.
+    """
+
+    def __init__(self, robot: Robot, rate_hz: float = 100.0, max_age_ms: float = DEFAULT_MAX_AGE_MS):
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+        if not (isinstance(max_age_ms, (int, float)) and max_age_ms > 0):
+            raise ValueError(f"max_age_ms must be a positive number of milliseconds, got {max_age_ms!r}")
+        self.robot = robot
+        self.rate_hz = float(rate_hz)
+        self.period_s = 1.0 / self.rate_hz
+        self.max_age_ms = float(max_age_ms)
+        b = robot.sensor_count
+        self._orientation = np.full((b, 4), np.nan)  # euler in [:3] or a quaternion w, x, y, z
+        self._is_quaternion = np.zeros(b, dtype=bool)
+        self._t_last = np.full(b, np.nan)
+        self._last_counter: list[int | None] = [None] * b
+        self.drops = np.zeros(b, dtype=np.int64)
+        self.duplicates = np.zeros(b, dtype=np.int64)
+        self.samples = np.zeros(b, dtype=np.int64)
+        self.checksum_flagged = np.zeros(b, dtype=np.int64)
+        self.timeout_frames = np.zeros(b, dtype=np.int64)
+        self.status = np.zeros(b, dtype=np.uint8)
+        self.gyro_dps = np.full((b, 3), np.nan)
+        self.accel_g = np.full((b, 3), np.nan)
+        self.samples_ignored = 0  # samples for a platform the robot does not have
+        self.seq = 0
+        self._rate_marks: list[tuple[float, np.ndarray]] = []  # (t_s, samples) snapshots, oldest first
+
+    def add(self, sample: Sample) -> None:
+        """Take one sample (any order of sensors and kinds)."""
+        p = sample.platform
+        if not 0 <= p < len(self._t_last):
+            self.samples_ignored += 1
+            return
+        kind = sample.kind
+        if kind != "quaternion":  # snakesense quaternion frames carry no status
+            self.status[p] = sample.status
+            if sample.status & STATUS_CHECKSUM_ERRORS:
+                self.checksum_flagged[p] += 1
+            if sample.status & STATUS_SENSOR_TIMEOUT:  # a node's timeout frame: status only, no measurement
+                self.timeout_frames[p] += 1
+                return
+        if kind == "euler" or kind == "quaternion":
+            v = sample.values
+            if kind == "euler":
+                self._orientation[p, :3] = v
+                self._is_quaternion[p] = False
+                if sample.counter is not None:
+                    last = self._last_counter[p]
+                    if last is not None:
+                        gap = (sample.counter - last - 1) & 0xFF
+                        if gap == 0xFF:
+                            self.duplicates[p] += 1
+                        else:
+                            self.drops[p] += gap
+                    self._last_counter[p] = sample.counter
+            else:
+                self._orientation[p] = v
+                self._is_quaternion[p] = True
+            self._t_last[p] = sample.t_s
+            self.samples[p] += 1
+        elif kind == "gyro":
+            self.gyro_dps[p] = sample.values
+        elif kind == "accel":
+            self.accel_g[p] = sample.values
+
+    def add_many(self, samples: Iterable[Sample]) -> None:
+        for s in samples:
+            self.add(s)
+
+    def frame(self, t_s: float) -> Frame:
+        """The frame at time ``t_s`` (on the source's clock) from what was added so far."""
+        euler = self._orientation[:, :3].copy()
+        q = self._is_quaternion
+        if q.any():
+            euler[q] = euler_deg_from_matrix(matrix_from_quaternion(self._orientation[q]))
+        age_ms = (t_s - self._t_last) * 1000.0
+        timeout = (self.status & STATUS_SENSOR_TIMEOUT) != 0
+        state = tuple("missing" if a != a else "stale" if a > self.max_age_ms or t else "ok"
+                      for a, t in zip(age_ms.tolist(), timeout.tolist()))
+        rate = self._rates(t_s)
+        drops, status = self.drops.copy(), self.status.copy()
+        sensors = tuple(SensorSummary(p, st, a, int(n), r, int(d), int(dup), int(c), int(s))
+                        for p, (st, a, n, r, d, dup, c, s) in enumerate(zip(
+                            state, age_ms.tolist(), self.samples.tolist(), rate, drops.tolist(),
+                            self.duplicates.tolist(), self.checksum_flagged.tolist(), status.tolist())))
+        frame = Frame(float(t_s), self.seq, euler, age_ms, state, drops, status,
+                      any(st != "ok" for st in state), sensors)
+        self.seq += 1
+        return frame
+
+    def _rates(self, t_s: float) -> list[float]:
+        marks = self._rate_marks
+        if not marks or t_s - marks[-1][0] >= _RATE_WINDOW_S:
+            marks.append((t_s, self.samples.copy()))
+            del marks[:-2]
+        if len(marks) < 2 or t_s <= marks[0][0]:
+            return [math.nan] * len(self.samples)
+        t0, n0 = marks[0]
+        rate = (self.samples - n0) / (t_s - t0)
+        rate[self.samples == 0] = np.nan  # never heard: no rate
+        return rate.tolist()
+
+
+def frames(source: Source, assembler: FrameAssembler) -> Iterator[Frame]:
+    """One Frame per tick of ``assembler.period_s`` from ``source``, until it ends or is closed.
+
+    A live source (or a real-time replay) ticks on its clock (``source.now_s()``): the
+    driver waits (``source.wait``) until the next tick, at most one period, then takes what
+    arrived with ``source.read(0)``, so it wakes once per tick, not once per sample (the
+    samples' t_s are their arrival times all the same); ticks missed while the consumer was
+    slow are skipped, not caught up. A frame's t_s is the time it was built. A fast replay ticks on the recording's clock: ticks
+    t0 + k * period from its first sample's t0, each frame holding the samples up to its
+    tick, plus a last frame for samples after the last tick.
+    """
+    period = assembler.period_s
+    if source.realtime:
+        next_tick = None
+        while not source.ended and not source.closed:
+            now = source.now_s()
+            if next_tick is None:
+                if now != now:  # an empty replay has no clock
+                    source.read(0.0)
+                    continue
+                next_tick = now + period
+            source.wait(max(0.0, min(next_tick - now, period)))  # then all that arrived: one wake-up a tick
+            assembler.add_many(source.read(0.0))
+            now = source.now_s()
+            if now >= next_tick:
+                yield assembler.frame(now)
+                next_tick += period
+                if next_tick <= now:  # the consumer was slow: skip the ticks missed
+                    next_tick += (math.floor((now - next_tick) / period) + 1) * period
+        return
+    t0 = None
+    k = 1  # the next tick is t0 + k * period
+    added = False
+    while not source.ended and not source.closed:
+        for s in source.read(period):
+            if t0 is None:
+                t0 = s.t_s
+            while s.t_s > t0 + k * period:
+                yield assembler.frame(t0 + k * period)
+                k += 1
+                added = False
+            assembler.add(s)
+            added = True
+    if added and t0 is not None:
+        yield assembler.frame(t0 + k * period)

@@ -1,0 +1,470 @@
+"""``snakesense validate hil``: the paper's hardware-in-the-loop check (Section 4.1), and accuracy.
+
+The paper runs its shape-sensing algorithm (on a Discovery board) and a virtual robot (Simscape
+on dSPACE) on the same sensor data and compares joint angles, platform positions and
+orientations (Figs. 8-11, MAE). Here:
+
+- the **algorithm** is snakesense's C core (``robot.shape`` on ANGLES.csv), or, with
+  ``--shape``, a SHAPE.csv computed elsewhere (e.g. on the robot's microcontroller);
+- the **virtual model** is ``snakesense.sim.virtual.VirtualRobot``: Pinocchio on the robot's
+  URDF, with its own reading of the sensors (a numerical nearest-U-joint projection), its own
+  forward kinematics and Euler angles; none of snakesense's kinematics code;
+- with ``--truth`` (a SHAPE.csv of the true motion, e.g. from ``snakesense simulate``) the
+  algorithm's estimate is also compared with ground truth.
+
+Rows of the files are matched by ``t_s`` (rounded to the microsecond, SHAPE.csv's
+resolution); only frames present in every file given are compared. The report (report.json,
+PNG figures, report.html; schema in docs/validation.md) is written into a temporary directory
+beside ``--report DIR`` and renamed into place when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .._version import __version__
+from ..io.csv import read_angles, shape_columns
+from ..model import Robot
+from ..model.rotations import matrix_from_euler_deg
+from . import report
+
+SCHEMA = "snakesense-validate-hil/1"
+DEFAULT_TOLERANCE_MM = 1e-6   # --check: algorithm vs virtual model, positions
+DEFAULT_TOLERANCE_DEG = 1e-6  # --check: joint angles and orientations (the paper: < 1e-6 deg)
+CHUNK_FRAMES = 2000           # frames per call of the virtual model (progress bar steps)
+_TIME_TICKS_PER_S = 1_000_000  # t_s matching resolution: 1 us
+
+
+class ValidationError(ValueError):
+    """Inputs that cannot be validated; the message names the file (and line, column)."""
+
+
+@dataclass
+class Series:
+    """Joint angles and body poses over T frames (bodies P1..Pn then G, in P0)."""
+
+    label: str
+    joint_deg: np.ndarray     # (T, n, 2) theta_x, theta_y
+    xyz_mm: np.ndarray        # (T, n+1, 3)
+    rpy_deg: np.ndarray       # (T, n+1, 3) roll, pitch, yaw (ZYX, docs/conventions.md)
+    p0_from_body: np.ndarray  # (T, n+1, 3, 3)
+
+    def take(self, index: np.ndarray) -> "Series":
+        return Series(self.label, self.joint_deg[index], self.xyz_mm[index], self.rpy_deg[index],
+                      self.p0_from_body[index])
+
+
+# ---- reading ----
+
+def read_angles_all(path: str | Path, robot: Robot, steps: Steps | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+    """All rows of an ANGLES.csv: t_s (T,), angles (T, n+1, 3|4), kind ("euler" | "quaternion")."""
+    times, blocks = [], []
+    steps = steps if steps is not None else Steps()
+    with read_angles(path, robot) as reader:
+        steps.start("reading", reader.rows_total_estimate)
+        for chunk in reader:
+            times.append(chunk.t_s)
+            blocks.append(chunk.angles)
+            steps.update(len(chunk))
+        kind = reader.kind
+    if not times:
+        raise ValidationError(f"{path}: no data rows (only a header)")
+    return np.concatenate(times), np.concatenate(blocks), kind
+
+
+def _first_bad_cell(path: str, header: list[str], rows: list[tuple[int, str]], usecols: list[int]) -> ValidationError:
+    for number, line in rows:
+        parts = line.split(",")
+        for c in sorted(usecols):
+            cell = parts[c].strip()
+            try:
+                value = float(cell)
+                ok = math.isfinite(value) and cell.isascii() and "_" not in cell
+                problem = "is not a finite number"
+            except ValueError:
+                ok, problem = False, "is empty; a number is expected" if not cell else "is not a number"
+            if not ok:
+                return ValidationError(f"{path}:{number}: column '{header[c]}' (column {c + 1}): {cell!r} {problem}")
+    return ValidationError(f"{path}: unreadable rows")
+
+
+def read_shape_csv(path: str | Path, robot: Robot, label: str, role: str) -> tuple[np.ndarray, Series]:
+    """A SHAPE.csv (docs/formats.md) for ``robot``: t_s (T,) and its Series. ``role`` names the file in errors."""
+    path = str(path)
+    try:
+        with open(path, encoding="utf-8-sig", errors="replace", newline="") as f:
+            lines = f.read().splitlines()
+    except FileNotFoundError:
+        raise ValidationError(f"{path}: {role} file not found") from None
+    except IsADirectoryError:
+        raise ValidationError(f"{path}: {role} file is a directory, not a CSV file") from None
+    except OSError as e:
+        raise ValidationError(f"{path}: cannot read the {role} file: {e.strerror or e}") from None
+    if not lines or not lines[0].strip():
+        raise ValidationError(f"{path}: empty {role} file; expected a SHAPE.csv header 't_s,j1_x_deg,j1_y_deg,...'")
+    header = [name.strip().strip('"').strip() for name in lines[0].split(",")]
+    index: dict[str, int] = {}
+    for c, name in enumerate(header):
+        if name and name in index:
+            raise ValidationError(f"{path}:1: column '{name}' appears twice (columns {index[name] + 1} and {c + 1})")
+        index.setdefault(name, c)
+    joints = {int(m.group(1)) for m in (re.fullmatch(r"j(\d+)_[xy]_deg", name) for name in header) if m}
+    if joints and max(joints) != robot.modules:
+        raise ValidationError(f"{path}:1: the {role} file has columns for {max(joints)} joints (j1..j{max(joints)}) "
+                              f"but robot '{robot.name}' has {robot.modules} modules")
+    needed = shape_columns(robot)
+    missing = [name for name in needed if name not in index]
+    if missing:
+        raise ValidationError(f"{path}:1: missing column '{missing[0]}' (a SHAPE.csv for robot '{robot.name}' has "
+                              f"{len(needed)} columns, docs/formats.md)")
+    usecols = [index[name] for name in needed]
+    rows = [(k + 2, line) for k, line in enumerate(lines[1:]) if line.strip()]
+    if not rows:
+        raise ValidationError(f"{path}: no data rows in the {role} file (only a header)")
+    commas = len(header) - 1
+    for number, line in rows:
+        if line.count(",") != commas:
+            raise ValidationError(f"{path}:{number}: the row has {line.count(',') + 1} cells, the header {commas + 1}")
+    try:
+        table = np.loadtxt([line for _, line in rows], delimiter=",", usecols=usecols, dtype=np.float64,
+                           comments=None, quotechar=None, ndmin=2)
+    except ValueError:
+        raise _first_bad_cell(path, header, rows, usecols) from None
+    if not np.isfinite(table).all():
+        raise _first_bad_cell(path, header, rows, usecols)
+    n, frames = robot.modules, len(table)
+    joint_deg = np.ascontiguousarray(table[:, 1 : 1 + 2 * n]).reshape(frames, n, 2)
+    poses = table[:, 1 + 2 * n :].reshape(frames, n + 1, 6)
+    xyz, rpy = np.ascontiguousarray(poses[:, :, :3]), np.ascontiguousarray(poses[:, :, 3:])
+    return table[:, 0].copy(), Series(label, joint_deg, xyz, rpy, matrix_from_euler_deg(rpy))
+
+
+def _time_keys(t_s: np.ndarray, path: str) -> np.ndarray:
+    keys = np.round(np.asarray(t_s) * _TIME_TICKS_PER_S).astype(np.int64)
+    unique, first, counts = np.unique(keys, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        k = int(np.argmax(counts > 1))
+        raise ValidationError(f"{path}: t_s {unique[k] / _TIME_TICKS_PER_S:g} appears {counts[k]} times; rows are "
+                              f"matched by t_s, so every t_s must be unique")
+    return keys
+
+
+def match_frames(named_times: Sequence[tuple[str, np.ndarray]]) -> list[np.ndarray]:
+    """Row indices into each file of the frames whose t_s (to 1 us) is in every file, in time order."""
+    keys = [_time_keys(t, name) for name, t in named_times]
+    common = np.unique(keys[0])
+    for k in keys[1:]:
+        common = np.intersect1d(common, k)
+    if len(common) == 0:
+        ranges = "; ".join(f"{name}: t_s {t.min():g} .. {t.max():g}" for name, t in named_times)
+        raise ValidationError(f"no frame has the same t_s in every file ({ranges}); rows are matched by t_s")
+    rows = []
+    for k in keys:
+        order = np.argsort(k)
+        rows.append(order[np.searchsorted(k, common, sorter=order)])
+    return rows
+
+
+# ---- the two computations ----
+
+def run_algorithm(robot: Robot, angles: np.ndarray, kind: str, threads: int = 0) -> Series:
+    """snakesense's C core on the sensor inputs."""
+    compute = robot.shape if kind == "euler" else robot.shape_from_quaternion
+    shape = compute(np.ascontiguousarray(angles), threads=threads)
+    return Series("snakesense", shape.joint_deg.copy(), shape.xyz_mm.copy(), shape.rpy_deg.copy(),
+                  shape.p0_from_body.copy())
+
+
+def run_virtual(robot: Robot, angles: np.ndarray, kind: str, steps: Steps | None = None) -> tuple[Series, dict]:
+    """The virtual model (Pinocchio on the URDF) on the same sensor inputs; also a description of it.
+
+    Everything on this side is the virtual model's own: Euler angles or quaternions to matrices,
+    undoing the sensor mounting, the numerical nearest-U-joint projection, Pinocchio's forward
+    kinematics and the Euler angles of the result (snakesense.sim.virtual).
+    """
+    try:
+        import pinocchio
+
+        from ..sim.virtual import VirtualRobot
+    except ImportError as e:
+        raise ValidationError(f"the virtual model cannot be loaded ({e}); it needs Pinocchio: pip install pin") from None
+    virtual = VirtualRobot(robot)
+    compute = virtual.shape_from_euler if kind == "euler" else virtual.shape_from_quaternion
+    frames, n = len(angles), robot.modules
+    joint_deg = np.empty((frames, n, 2))
+    xyz = np.empty((frames, n + 1, 3))
+    rpy = np.empty((frames, n + 1, 3))
+    mats = np.empty((frames, n + 1, 3, 3))
+    steps = steps if steps is not None else Steps()
+    steps.start("virtual model", frames)
+    for start in range(0, frames, CHUNK_FRAMES):
+        stop = min(frames, start + CHUNK_FRAMES)
+        try:
+            out = compute(angles[start:stop])
+        except RuntimeError as e:  # the numerical projection did not converge: not a rotation a U-joint explains
+            raise ValidationError(f"the virtual model cannot read frames {start + 1}..{stop} of the compared "
+                                  f"frames: {e}") from None
+        joint_deg[start:stop] = out["joint_deg"]
+        xyz[start:stop] = out["xyz_mm"]
+        rpy[start:stop] = out["rpy_deg"]
+        mats[start:stop] = out["p0_from_body"]
+        steps.update(stop - start)
+    about = {"kind": "pinocchio", "pinocchio_version": pinocchio.__version__,
+             "description": "snakesense.sim.virtual.VirtualRobot: a Pinocchio model built from robot.to_urdf(); "
+                            "joint angles by a numerical projection of each relative rotation onto the U-joint "
+                            "(Gauss-Newton on the geodesic distance), poses by Pinocchio's forward kinematics; "
+                            "no code of snakesense's C core or snakesense.estimators.reference"}
+    return Series("virtual model", joint_deg, xyz, rpy, mats), about
+
+
+# ---- statistics ----
+
+def wrap_deg(d: np.ndarray) -> np.ndarray:
+    """Angle differences into [-180, 180)."""
+    return (np.asarray(d) + 180.0) % 360.0 - 180.0
+
+
+def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Geodesic angle between rotation matrices (..., 3, 3), degrees; accurate for small angles."""
+    frob = np.sqrt(np.sum((a - b) ** 2, axis=(-1, -2)))
+    return np.degrees(2.0 * np.arcsin(np.minimum(1.0, frob / (2.0 * math.sqrt(2.0)))))
+
+
+def _stats(error: np.ndarray, ref: np.ndarray | None, t_s: np.ndarray, angle: bool = False) -> dict:
+    """mean (signed), mae, rmse, max |error|, t_max_s, and range (max - min) of the reference signal."""
+    abs_error = np.abs(error)
+    k = int(np.argmax(abs_error))
+    out = {"mean": float(np.mean(error)), "mae": float(np.mean(abs_error)),
+           "rmse": float(np.sqrt(np.mean(error ** 2))), "max": float(abs_error[k]), "t_max_s": float(t_s[k])}
+    if ref is not None:
+        signal = np.unwrap(ref, period=360.0) if angle else ref
+        out["range"] = float(np.ptp(signal))
+    return out
+
+
+def compare(subject: Series, ref: Series, t_s: np.ndarray, modules: int) -> dict:
+    """Per joint and per body error statistics of ``subject`` against ``ref`` (docs/validation.md)."""
+    joints = []
+    for j in range(modules):
+        row: dict[str, Any] = {"joint": j + 1}
+        for a, axis in enumerate("xy"):
+            e = wrap_deg(subject.joint_deg[:, j, a] - ref.joint_deg[:, j, a])
+            row[f"theta_{axis}_deg"] = _stats(e, ref.joint_deg[:, j, a], t_s, angle=True)
+        joints.append(row)
+    bodies = []
+    rot = rotation_angle_deg(subject.p0_from_body, ref.p0_from_body)
+    names = [f"p{j}" for j in range(1, modules + 1)] + ["g"]
+    for b, name in enumerate(names):
+        row = {"body": name}
+        d = subject.xyz_mm[:, b] - ref.xyz_mm[:, b]
+        for a, axis in enumerate("xyz"):
+            row[f"{axis}_mm"] = _stats(d[:, a], ref.xyz_mm[:, b, a], t_s)
+        row["distance_mm"] = _stats(np.sqrt(np.sum(d ** 2, axis=1)), None, t_s)
+        for a, axis in enumerate(("roll", "pitch", "yaw")):
+            e = wrap_deg(subject.rpy_deg[:, b, a] - ref.rpy_deg[:, b, a])
+            row[f"{axis}_deg"] = _stats(e, ref.rpy_deg[:, b, a], t_s, angle=True)
+        row["rotation_deg"] = _stats(rot[:, b], None, t_s)
+        bodies.append(row)
+
+    def worst(rows: list[dict], key: str, fields: Sequence[str]) -> dict:
+        best = max(((r[f]["max"], r[key], f) for r in rows for f in fields), key=lambda x: x[0])
+        return {"value": best[0], key: best[1], "quantity": best[2]}
+
+    summary = {
+        "max_joint_error_deg": worst(joints, "joint", ("theta_x_deg", "theta_y_deg")),
+        "max_position_error_mm": worst(bodies, "body", ("x_mm", "y_mm", "z_mm")),
+        "max_distance_mm": worst(bodies, "body", ("distance_mm",)),
+        "max_orientation_error_deg": worst(bodies, "body", ("roll_deg", "pitch_deg", "yaw_deg")),
+        "max_rotation_error_deg": worst(bodies, "body", ("rotation_deg",)),
+    }
+    return {"subject": subject.label, "reference": ref.label, "joints": joints, "bodies": bodies, "summary": summary}
+
+
+def agreement(comparison: dict, tolerance_mm: float, tolerance_deg: float) -> dict:
+    """Whether every error of a comparison is within the tolerances."""
+    s = comparison["summary"]
+    deg = max(s["max_joint_error_deg"]["value"], s["max_orientation_error_deg"]["value"],
+              s["max_rotation_error_deg"]["value"])
+    mm = max(s["max_position_error_mm"]["value"], s["max_distance_mm"]["value"])
+    return {"tolerance_mm": tolerance_mm, "tolerance_deg": tolerance_deg,
+            "within_tolerance": bool(mm <= tolerance_mm and deg <= tolerance_deg)}
+
+
+# ---- the report directory ----
+
+def _report_files() -> set[str]:
+    return {"report.json", "report.html"} | {f"{key}_{kind}.png" for key in ("hil", "accuracy")
+                                             for kind in report.FIGURE_KINDS}
+
+
+def _prepare_target(target: Path, inputs: Sequence[str | None]) -> None:
+    """Refuse a --report DIR that is a file, or holds anything but a previous report, or an input."""
+    if target.exists() and not target.is_dir():
+        raise ValidationError(f"{target}: exists and is not a directory; --report needs a directory")
+    inside = target.resolve()
+    for path in inputs:
+        if path is not None and inside in Path(path).resolve().parents:
+            raise ValidationError(f"{path}: is inside --report {target}, which is replaced as a whole")
+    if target.is_dir():
+        foreign = sorted(p.name for p in target.iterdir() if p.name not in _report_files())
+        if foreign:
+            raise ValidationError(f"{target}: holds '{foreign[0]}', which is not part of a report; the report "
+                                  f"directory is replaced as a whole, so give a new or empty directory or a "
+                                  f"previous report")
+
+
+def _commit(temp: Path, target: Path) -> None:
+    """Rename the finished temporary report into place (replacing a previous report)."""
+    old = None
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+        os.rmdir(old)
+        os.replace(target, old)
+    os.replace(temp, target)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+# ---- the command ----
+
+def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: str | None = None,
+                 shape_path: str | None = None, threads: int = 0, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
+                 tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
+                 progress: Callable[[str, int, int | None], None] | None = None,
+                 command: Sequence[str] | None = None) -> dict:
+    """Run the HIL validation and write the report into ``report_dir``; returns the report's dict.
+
+    progress(stage, done, total) follows the stages "reading" (rows), "virtual model" (frames)
+    and "figures".
+    """
+    target = Path(report_dir)
+    _prepare_target(target, (robot_path, input_path, truth_path, shape_path))
+    robot = Robot.from_toml(robot_path)
+    return _validate(robot, robot_path, input_path, target, truth_path, shape_path, threads, tolerance_mm,
+                     tolerance_deg, command, Steps(progress))
+
+
+class Steps:
+    """Counts the work of a stage and tells ``progress(stage, done, total)`` (None: nobody)."""
+
+    def __init__(self, progress: Callable[[str, int, int | None], None] | None = None):
+        self.progress = progress
+        self.stage = ""
+        self.n = 0
+        self.total: int | None = None
+
+    def start(self, stage: str, total: int | None = None) -> None:
+        self.stage, self.n, self.total = stage, 0, total
+        if self.progress is not None:
+            self.progress(stage, 0, total)
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+        if self.total is not None and self.n > self.total:  # an estimate that was low
+            self.total = self.n
+        if self.progress is not None:
+            self.progress(self.stage, self.n, self.total)
+
+
+def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, truth_path: str | None,
+              shape_path: str | None, threads: int, tolerance_mm: float, tolerance_deg: float,
+              command: Sequence[str] | None, steps: Steps) -> dict:
+    t_in, angles, kind = read_angles_all(input_path, robot, steps)
+    files = [(input_path, t_in)]
+    shape_t = truth_t = None
+    if shape_path is not None:
+        shape_t, shape_series = read_shape_csv(shape_path, robot, "algorithm (SHAPE.csv)", "--shape")
+        files.append((shape_path, shape_t))
+    if truth_path is not None:
+        truth_t, truth_series = read_shape_csv(truth_path, robot, "truth", "--truth")
+        files.append((truth_path, truth_t))
+    rows = match_frames(files)
+    t_s, angles = t_in[rows[0]], angles[rows[0]]
+    if shape_path is not None:
+        subject = shape_series.take(rows[1])
+    else:
+        subject = run_algorithm(robot, angles, kind, threads)
+    virtual, virtual_about = run_virtual(robot, angles, kind, steps)
+
+    hil = compare(subject, virtual, t_s, robot.modules)
+    hil["agreement"] = agreement(hil, tolerance_mm, tolerance_deg)
+    series = {"hil": (subject, virtual)}
+    accuracy = None
+    if truth_path is not None:
+        truth = truth_series.take(rows[-1])
+        accuracy = compare(subject, truth, t_s, robot.modules)
+        series["accuracy"] = (subject, truth)
+    counts = {"input": int(len(t_in)), "compared": int(len(t_s))}
+    if shape_t is not None:
+        counts["shape"] = int(len(shape_t))
+    if truth_t is not None:
+        counts["truth"] = int(len(truth_t))
+    result = {
+        "schema": SCHEMA,
+        "snakesense_version": __version__,
+        "command": list(command) if command is not None else None,
+        "robot": {"file": str(robot_path), "name": robot.name, "modules": robot.modules,
+                  "d1_mm": list(robot.d1_mm), "d2_mm": list(robot.d2_mm), "joint_order": robot.joint_order,
+                  "tool": {"xyz_mm": list(robot.tool.xyz_mm), "rpy_deg": list(robot.tool.rpy_deg)}},
+        "inputs": {"angles": str(input_path), "angles_kind": kind, "shape": shape_path, "truth": truth_path},
+        "frames": {"rows": counts, "t_first_s": float(t_s[0]), "t_last_s": float(t_s[-1])},
+        "algorithm": {"source": "shape_csv" if shape_path else "snakesense_core",
+                      "description": f"SHAPE.csv {shape_path} computed elsewhere" if shape_path else
+                      "snakesense C core: robot.shape on the input angles"},
+        "virtual_model": virtual_about,
+        "hil": hil,
+        "accuracy": accuracy,
+        "figures": {},
+    }
+
+    steps.start("figures", len(series) * len(report.FIGURE_KINDS))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    try:
+        result["figures"] = report.write_figures(temp, t_s, series, robot.modules, step=steps.update)
+        with open(temp / "report.json", "w", encoding="utf-8") as f:
+            json.dump(result, f, indent=1, allow_nan=False)
+            f.write("\n")
+        (temp / "report.html").write_text(report.html(result, temp), encoding="utf-8")
+        os.chmod(temp, 0o777 & ~_umask())
+        _commit(temp, target)
+    except BaseException:
+        shutil.rmtree(temp, ignore_errors=True)
+        raise
+    return result
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def summary_lines(result: dict) -> list[str]:
+    """A few lines for the terminal: the largest errors of each comparison."""
+    lines = []
+    for key, title in (("hil", "algorithm vs virtual model"), ("accuracy", "estimate vs truth")):
+        c = result.get(key)
+        if not c:
+            continue
+        s = c["summary"]
+        j, p, o = s["max_joint_error_deg"], s["max_position_error_mm"], s["max_orientation_error_deg"]
+        text = (f"{title}: max joint error {j['value']:.3g} deg (joint {j['joint']} {j['quantity'][:7]}), "
+                f"max position error {p['value']:.3g} mm ({p['body'].upper()} {p['quantity'][0]}), "
+                f"max orientation error {o['value']:.3g} deg ({o['body'].upper()} {o['quantity'].split('_')[0]})")
+        if "agreement" in c:
+            a = c["agreement"]
+            text += (f"; within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg" if a["within_tolerance"]
+                     else f"; NOT within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg")
+        lines.append(text)
+    return lines
