@@ -4,6 +4,7 @@ set(SS_CORE_SOURCES
     src/ss_rotation.c
     src/ss_joint.c
     src/ss_shape.c
+    src/ss_chain.c
     src/ss_wt901.c
     src/ss_can.c)
 
@@ -42,16 +43,19 @@ if(SS_BUILD_TESTS)
     target_compile_definitions(test_${variant} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
     add_test(NAME ${variant} COMMAND test_${variant})
   endforeach()
-  # WT901 and CAN codecs (tests/test_sensors.c), both precisions: ctest names sensors, sensors_float.
-  foreach(variant core core_float)
-    string(REPLACE "core" "sensors" name ${variant})
-    add_executable(test_${name} tests/test_sensors.c tests/check.c)
-    target_link_libraries(test_${name} PRIVATE snakesense_${variant})
-    set_target_properties(test_${name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
-    if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-      target_compile_options(test_${name} PRIVATE -Wall -Wextra -Wpedantic -Wshadow)
-    endif()
-    target_compile_definitions(test_${name} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
-    add_test(NAME ${name} COMMAND test_${name})
+  # WT901 and CAN codecs (tests/test_sensors.c) and the chain estimator (tests/test_chain.c), both
+  # precisions: ctest names sensors, sensors_float, chain, chain_float.
+  foreach(suite sensors chain)
+    foreach(variant core core_float)
+      string(REPLACE "core" "${suite}" name ${variant})
+      add_executable(test_${name} tests/test_${suite}.c tests/check.c)
+      target_link_libraries(test_${name} PRIVATE snakesense_${variant})
+      set_target_properties(test_${name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+      if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+        target_compile_options(test_${name} PRIVATE -Wall -Wextra -Wpedantic -Wshadow)
+      endif()
+      target_compile_definitions(test_${name} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
+      add_test(NAME ${name} COMMAND test_${name})
+    endforeach()
   endforeach()
 endif()
