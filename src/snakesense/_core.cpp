@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <string>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 extern "C" {
@@ -220,6 +221,159 @@ struct Kinematics {
     }
 };
 
+// ---- the chain estimator (core/include/snakesense/ss_chain.h, docs/estimators.md) ----
+
+// Per-frame health of T frames (or one frame without the T axis), owned here so that an
+// estimate fills it in place; the properties are numpy views.
+struct ChainHealthBuffer {
+    size_t modules, frames;
+    bool single;
+    std::vector<int32_t> iterations, at_limit_count;
+    std::vector<uint8_t> converged, distrusted, unobservable;
+    std::vector<double> cost, heading_residual_deg, tilt_residual_deg, normal_elevation_deg, world_from_p0;
+    ChainHealthBuffer(size_t modules_, long frames_)
+        : modules(modules_), frames(frames_ < 0 ? 1 : (size_t)frames_), single(frames_ < 0), iterations(frames),
+          at_limit_count(frames), converged(frames), distrusted(frames * (modules + 1)), unobservable(frames * modules),
+          cost(frames), heading_residual_deg(frames * (modules + 1)), tilt_residual_deg(frames * (modules + 1)),
+          normal_elevation_deg(frames * modules), world_from_p0(frames * 9) {}
+
+    void store(size_t f, const ss_chain_health &h) {
+        const size_t n = modules, b = n + 1;
+        iterations[f] = h.iterations;
+        at_limit_count[f] = h.at_limit_count;
+        converged[f] = (uint8_t)h.converged;
+        cost[f] = h.cost;
+        std::copy(h.distrusted, h.distrusted + b, distrusted.begin() + f * b);
+        std::copy(h.unobservable, h.unobservable + n, unobservable.begin() + f * n);
+        std::copy(h.heading_residual_deg, h.heading_residual_deg + b, heading_residual_deg.begin() + f * b);
+        std::copy(h.tilt_residual_deg, h.tilt_residual_deg + b, tilt_residual_deg.begin() + f * b);
+        std::copy(h.normal_elevation_deg, h.normal_elevation_deg + n, normal_elevation_deg.begin() + f * n);
+        std::copy(h.world_from_p0, h.world_from_p0 + 9, world_from_p0.begin() + f * 9);
+    }
+
+    // Shape of a per-frame array with trailing dimensions `tail`.
+    std::vector<size_t> dims(std::initializer_list<size_t> tail) const {
+        std::vector<size_t> d;
+        if (!single) d.push_back(frames);
+        d.insert(d.end(), tail);
+        return d;
+    }
+};
+
+template <typename T>
+nb::object health_view(nb::handle self, std::vector<T> &data, const std::vector<size_t> &shape) {
+    using View = std::conditional_t<std::is_same_v<T, uint8_t>, bool, T>;
+    return nb::cast(nb::ndarray<nb::numpy, View>((View *)data.data(), shape.size(), shape.data(), self),
+                    nb::rv_policy::reference_internal, self);
+}
+
+struct ChainEstimator {
+    Kinematics kin;  // a copy: the estimator keeps its own robot (lengths, order, mountings)
+    ss_chain chain{};
+    ss_chain_health scratch{};
+
+    ChainEstimator(const Kinematics &k, double tilt_accuracy_deg, double heading_accuracy_deg,
+                   const std::string &heading, const std::string &loss, double robust_threshold,
+                   double joint_limit_deg, int max_iterations, double step_tolerance_deg,
+                   double unobservable_elevation_deg)
+        : kin(k) {
+        ss_chain_settings s = ss_chain_settings_default;
+        s.tilt_accuracy_deg = tilt_accuracy_deg;
+        s.heading_accuracy_deg = heading_accuracy_deg;
+        if (heading == "all") s.heading = SS_CHAIN_HEADING_ALL;
+        else if (heading == "base") s.heading = SS_CHAIN_HEADING_BASE;
+        else if (heading == "none") s.heading = SS_CHAIN_HEADING_NONE;
+        else throw nb::value_error(("heading must be \"all\", \"base\" or \"none\", got \"" + heading + "\"").c_str());
+        if (loss == "cauchy") s.loss = SS_CHAIN_LOSS_CAUCHY;
+        else if (loss == "huber") s.loss = SS_CHAIN_LOSS_HUBER;
+        else throw nb::value_error(("loss must be \"cauchy\" or \"huber\", got \"" + loss + "\"").c_str());
+        s.robust_threshold = robust_threshold;
+        s.joint_limit_deg = joint_limit_deg;
+        s.max_iterations = max_iterations;
+        s.step_tolerance_deg = step_tolerance_deg;
+        s.unobservable_elevation_deg = unobservable_elevation_deg;
+        const ss_status st = ss_chain_initialise(&chain, &kin.robot, &s);
+        if (st != SS_OK)
+            throw nb::value_error((std::string("chain estimator settings: ") + ss_status_string(st) +
+                                   " (accuracies, robust_threshold and step_tolerance_deg > 0, joint_limit_deg >= 0, "
+                                   "max_iterations >= 1, unobservable_elevation_deg in 0..90)").c_str());
+    }
+    ChainEstimator(const ChainEstimator &) = delete;
+
+    size_t n() const { return kin.n(); }
+
+    // Frames in order, each warm-started from the one before (a batch cannot be split over threads).
+    nb::object estimate(Input kind, const InArray &in, ShapeBuffer &out, nb::object health_obj) {
+        const size_t frames = kin.frames_of(kind, in);
+        const bool single = in.ndim() == kin.frame_dims(kind).ndim;
+        ChainHealthBuffer *health = health_obj.is_none() ? nullptr : nb::cast<ChainHealthBuffer *>(health_obj);
+        if (out.modules != n())
+            throw nb::value_error(("out was made for a robot with " + std::to_string(out.modules) +
+                                   " modules; this robot has " + std::to_string(n())).c_str());
+        if (out.frames != frames || out.single != single)
+            throw nb::value_error(("out must be robot.empty_shape(" + (single ? std::string() : std::to_string(frames)) +
+                                   ") for this input").c_str());
+        if (health != nullptr && (health->modules != n() || health->frames != frames || health->single != single))
+            throw nb::value_error(("health must be ChainHealthBuffer(" + std::to_string(n()) + ", " +
+                                   (single ? std::string("-1") : std::to_string(frames)) + ") for this input").c_str());
+        const size_t n = this->n(), b = n + 1;
+        double *base = out.data.data();
+        double *joint = base, *twist = joint + frames * 2 * n, *xyz = twist + frames * n;
+        double *matrix = xyz + frames * 3 * b, *rpy = matrix + frames * 9 * b;
+        const size_t in_step = frames == 0 ? 0 : in.size() / frames;
+        ss_status st = SS_OK;
+        size_t f = 0;
+        auto run = [&]() {
+            for (; f < frames; ++f) {
+                ss_shape s{joint + f * 2 * n, twist + f * n, xyz + f * 3 * b, matrix + f * 9 * b, rpy + f * 3 * b};
+                const double *src = in.data() + f * in_step;
+                switch (kind) {
+                case Input::euler: st = ss_chain_from_euler(&chain, src, &s, &scratch); break;
+                case Input::quaternion: st = ss_chain_from_quaternion(&chain, src, &s, &scratch); break;
+                case Input::matrix: st = ss_chain_from_matrix(&chain, src, &s, &scratch); break;
+                case Input::joints: st = SS_ERROR_ARGUMENT; break;
+                }
+                if (st != SS_OK) return;
+                if (health != nullptr) health->store(f, scratch);
+            }
+        };
+        if (frames == 1) {
+            run();  // the 100 Hz path: no GIL dance
+        } else {
+            nb::gil_scoped_release release;
+            run();
+        }
+        if (st != SS_OK) kin.raise_bad_frame(kind, in, f, st, !single);
+        return health_obj;
+    }
+
+    void set_state(nb::ndarray<const double, nb::shape<3, 3>, nb::c_contig, nb::device::cpu> world_from_p0,
+                   nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu> joint_deg) {
+        if (joint_deg.shape(0) != n() || joint_deg.shape(1) != 2)
+            throw nb::value_error(("joint_deg must have shape (" + std::to_string(n()) + ", 2)").c_str());
+        const ss_status st = ss_chain_set_state(&chain, world_from_p0.data(), joint_deg.data());
+        if (st != SS_OK) throw nb::value_error((std::string("set_state: ") + ss_status_string(st)).c_str());
+    }
+
+    nb::tuple residuals(nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu> world_from_platform,
+                        nb::ndarray<const double, nb::shape<3, 3>, nb::c_contig, nb::device::cpu> world_from_p0,
+                        nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu> joint_deg) {
+        const size_t n = this->n(), rows = 3 * (n + 1), cols = 2 * n + 3;
+        if (world_from_platform.shape(0) != n + 1 || world_from_platform.shape(1) != 3 || world_from_platform.shape(2) != 3)
+            throw nb::value_error(("world_from_platform must have shape (" + std::to_string(n + 1) + ", 3, 3)").c_str());
+        if (joint_deg.shape(0) != n || joint_deg.shape(1) != 2)
+            throw nb::value_error(("joint_deg must have shape (" + std::to_string(n) + ", 2)").c_str());
+        auto *res = new double[rows], *jac = new double[rows * cols];
+        nb::capsule own_res(res, [](void *p) noexcept { delete[] (double *)p; });
+        nb::capsule own_jac(jac, [](void *p) noexcept { delete[] (double *)p; });
+        const ss_status st = ss_chain_residuals(&chain, world_from_platform.data(), world_from_p0.data(),
+                                                joint_deg.data(), res, jac);
+        if (st != SS_OK) throw nb::value_error((std::string("residuals: ") + ss_status_string(st)).c_str());
+        return nb::make_tuple(nb::ndarray<nb::numpy, double, nb::ndim<2>>(res, {n + 1, 3}, own_res),
+                              nb::ndarray<nb::numpy, double, nb::ndim<2>>(jac, {rows, cols}, own_jac));
+    }
+};
+
 // CSV text of a (rows, cols) float64 table, each value fixed with `decimals` decimals and
 // correctly rounded (std::to_chars), "-0.000000" written as "0.000000"; with trim_first the
 // first column drops trailing zero decimals, keeping one.
@@ -292,6 +446,40 @@ NB_MODULE(_core, m) {
              nb::arg("world_from_platform"), nb::arg("out"), nb::arg("threads") = 1)
         .def("forward", [](const Kinematics &k, InArray in, ShapeBuffer &out, int threads) { k.run(Input::joints, in, out, threads); },
              nb::arg("joint_deg"), nb::arg("out"), nb::arg("threads") = 1);
+
+    nb::class_<ChainHealthBuffer>(m, "ChainHealthBuffer")
+        .def(nb::init<size_t, long>(), nb::arg("modules"), nb::arg("frames"))
+        .def_prop_ro("iterations", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.iterations, h.dims({})); })
+        .def_prop_ro("converged", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.converged, h.dims({})); })
+        .def_prop_ro("cost", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.cost, h.dims({})); })
+        .def_prop_ro("at_limit_count", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.at_limit_count, h.dims({})); })
+        .def_prop_ro("distrusted", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.distrusted, h.dims({h.modules + 1})); })
+        .def_prop_ro("unobservable", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.unobservable, h.dims({h.modules})); })
+        .def_prop_ro("heading_residual_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.heading_residual_deg, h.dims({h.modules + 1})); })
+        .def_prop_ro("tilt_residual_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.tilt_residual_deg, h.dims({h.modules + 1})); })
+        .def_prop_ro("normal_elevation_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.normal_elevation_deg, h.dims({h.modules})); })
+        .def_prop_ro("world_from_p0", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.world_from_p0, h.dims({3, 3})); });
+    nb::class_<ChainEstimator>(m, "ChainEstimator")
+        .def(nb::init<const Kinematics &, double, double, const std::string &, const std::string &, double, double, int,
+                      double, double>(),
+             nb::arg("kinematics"), nb::arg("tilt_accuracy_deg") = ss_chain_settings_default.tilt_accuracy_deg,
+             nb::arg("heading_accuracy_deg") = ss_chain_settings_default.heading_accuracy_deg,
+             nb::arg("heading") = "all", nb::arg("loss") = "cauchy",
+             nb::arg("robust_threshold") = ss_chain_settings_default.robust_threshold,
+             nb::arg("joint_limit_deg") = 0.0, nb::arg("max_iterations") = ss_chain_settings_default.max_iterations,
+             nb::arg("step_tolerance_deg") = ss_chain_settings_default.step_tolerance_deg,
+             nb::arg("unobservable_elevation_deg") = ss_chain_settings_default.unobservable_elevation_deg)
+        .def("estimate", [](ChainEstimator &c, InArray in, ShapeBuffer &out, nb::object health) { return c.estimate(Input::euler, in, out, health); },
+             nb::arg("euler_deg"), nb::arg("out"), nb::arg("health") = nb::none())
+        .def("estimate_quaternion", [](ChainEstimator &c, InArray in, ShapeBuffer &out, nb::object health) { return c.estimate(Input::quaternion, in, out, health); },
+             nb::arg("wxyz"), nb::arg("out"), nb::arg("health") = nb::none())
+        .def("estimate_matrix", [](ChainEstimator &c, InArray in, ShapeBuffer &out, nb::object health) { return c.estimate(Input::matrix, in, out, health); },
+             nb::arg("world_from_sensor"), nb::arg("out"), nb::arg("health") = nb::none())
+        .def("reset", [](ChainEstimator &c) { ss_chain_reset(&c.chain); })
+        .def("set_state", &ChainEstimator::set_state, nb::arg("world_from_p0"), nb::arg("joint_deg"))
+        .def_prop_ro("started", [](const ChainEstimator &c) { return c.chain.started != 0; })
+        .def("residuals", &ChainEstimator::residuals, nb::arg("world_from_platform"), nb::arg("world_from_p0"),
+             nb::arg("joint_deg"));
 
     m.def("format_rows", &format_rows, nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"));
     m.def("matrix_from_euler_deg", [](std::array<double, 3> rpy) {
