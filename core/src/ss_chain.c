@@ -89,6 +89,23 @@ static ss_real robust_weight(int loss, ss_real k, ss_real s) {
     return SS_C(1.0) / (SS_C(1.0) + (s * s) / (k * k));
 }
 
+/* The curvature weight of the Gauss-Newton model: rho''(s) / 2 where that is at least half the IRLS
+ * weight (the loss's exact second derivative: Newton's rate instead of IRLS's linear one on the
+ * heading-borne directions, for inliers), else half the IRLS weight (rho'' turns negative past k for
+ * Cauchy, 0 for Huber: the model stays positive definite; the gradient is exact either way). */
+static ss_real robust_curvature(int loss, ss_real k, ss_real s) {
+    const ss_real w = robust_weight(loss, k, s), floor = SS_C(0.5) * w;
+    ss_real c;
+    if (loss == LOSS_QUADRATIC) return SS_C(1.0);
+    if (loss == SS_CHAIN_LOSS_HUBER) {
+        c = SS_FABS(s) <= k ? SS_C(1.0) : SS_C(0.0);
+    } else {
+        const ss_real u = (s * s) / (k * k);
+        c = (SS_C(1.0) - u) / ((SS_C(1.0) + u) * (SS_C(1.0) + u));
+    }
+    return c > floor ? c : floor;
+}
+
 /* ---- small linear algebra ---- */
 
 static void column(const ss_real m[9], int c, ss_real v[3]) {
@@ -246,7 +263,7 @@ static void evaluate(ss_chain *chain, int k) {
     POINT(chain, k)->cost = SS_C(0.5) * cost;
 }
 
-/* Per-sensor information and gradient (IRLS on the heading) and the joint axes at candidate k. */
+/* Per-sensor information and gradient (the robust loss through robust_weight and robust_curvature) and the joint axes at candidate k. */
 static void linearise(ss_chain *chain, int k) {
     const ss_robot *robot = chain->robot;
     const weights w = weights_of(chain);
@@ -255,7 +272,7 @@ static void linearise(ss_chain *chain, int k) {
     for (i = 0; i <= n; ++i) {
         const ss_real *e = POINT(chain, k)->error[i];
         const int use = heading_used(&w, i);
-        ss_real jac[9], f[3], rw[3];
+        ss_real jac[9], f[3], rw[3], curvature;
         ss_real *q = chain->workspace.info[i], *g = chain->workspace.gradient[i];
         sensor_jacobian(e, &w, use, jac);
         f[0] = e[6] * w.tilt_weight;
@@ -263,11 +280,12 @@ static void linearise(ss_chain *chain, int k) {
         f[2] = use ? POINT(chain, k)->heading_rad[i] * w.heading_weight : SS_C(0.0);
         rw[0] = rw[1] = SS_C(1.0);
         rw[2] = use ? robust_weight(w.loss, w.k, f[2]) : SS_C(0.0);
+        curvature = use ? robust_curvature(w.loss, w.k, f[2]) : SS_C(0.0);
         for (r = 0; r < 3; ++r) {
             g[r] = SS_C(0.0);
             for (c = 0; c < 3; ++c) g[r] += rw[c] * jac[3 * c + r] * f[c];
             for (c = r; c < 3; ++c) {
-                const ss_real v = jac[r] * jac[c] + jac[3 + r] * jac[3 + c] + rw[2] * jac[6 + r] * jac[6 + c];
+                const ss_real v = jac[r] * jac[c] + jac[3 + r] * jac[3 + c] + curvature * jac[6 + r] * jac[6 + c];
                 q[3 * r + c] = q[3 * c + r] = v;
             }
         }
