@@ -17,19 +17,9 @@
 #include <time.h>
 
 #include "snakesense/snakesense.h"
+#include "bench_timing.h"
 
-/* Keep the compiler from hoisting the loop-invariant call out of the timing loop. */
-#if defined(__GNUC__) || defined(__clang__)
-#define CLOBBER_MEMORY() __asm__ __volatile__("" : : : "memory")
-#else
-#define CLOBBER_MEMORY() ((void)0)
-#endif
 
-static double now_s(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 int main(int argc, char **argv) {
     static double euler_deg[SS_MAX_MODULES + 1][3];
