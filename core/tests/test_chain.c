@@ -238,6 +238,70 @@ static void test_jacobian(ss_joint_order order, ss_chain_heading heading) {
     }
 }
 
+/* One iteration's step equals the dense solution of the same (least-squares) normal equations. */
+static void test_step_equals_dense(ss_chain_heading heading) {
+    enum { N = 4, ROWS = 3 * (N + 1), COLS = 2 * N + 3 };
+    fixture f;
+    ss_real base[9], joint[2 * N], start[2 * N], w[9 * (N + 1)];
+    static ss_real jac[ROWS * COLS], res[ROWS];
+    double h[COLS * COLS], b[COLS], worst = 0;
+    result out;
+    ss_chain_settings s = ss_chain_settings_default;
+    ss_chain_health health;
+    int i, j, k;
+    make_robot(&f, N, SS_JOINT_ORDER_YX);
+    result_init(&out);
+    s.max_iterations = 1;
+    s.loss = SS_CHAIN_LOSS_HUBER;
+    s.robust_threshold = 1e6; /* plain least squares: the Gauss-Newton model is J^T J */
+    s.heading = heading;
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    base_from_rpy(10, -20, 30, base);
+    motion(N, 2.0, 30.0, joint);
+    platforms(&f, base, joint, w);
+    add_noise(N + 1, w, 0.05, 1.0, NULL);
+    for (j = 0; j < 2 * N; ++j) start[j] = joint[j] + (ss_real)(2.0 * ((j % 3) - 1));
+    ss_chain_residuals(&g_chain, w, base, start, res, jac);
+    for (i = 0; i < COLS; ++i) {
+        b[i] = 0;
+        for (k = 0; k < ROWS; ++k) b[i] -= (double)jac[k * COLS + i] * (double)res[k];
+        for (j = 0; j < COLS; ++j) {
+            h[i * COLS + j] = 0;
+            for (k = 0; k < ROWS; ++k) h[i * COLS + j] += (double)jac[k * COLS + i] * (double)jac[k * COLS + j];
+        }
+    }
+    if (heading == SS_CHAIN_HEADING_NONE) { /* the azimuth is held */
+        for (j = 0; j < COLS; ++j) h[2 * COLS + j] = h[j * COLS + 2] = 0;
+        h[2 * COLS + 2] = 1;
+        b[2] = 0;
+    }
+    for (i = 0; i < COLS; ++i) /* Gaussian elimination (SPD: no pivoting needed) */
+        for (k = i + 1; k < COLS; ++k) {
+            const double factor = h[k * COLS + i] / h[i * COLS + i];
+            for (j = i; j < COLS; ++j) h[k * COLS + j] -= factor * h[i * COLS + j];
+            b[k] -= factor * b[i];
+        }
+    for (i = COLS - 1; i >= 0; --i) {
+        double v = b[i];
+        for (j = i + 1; j < COLS; ++j) v -= h[i * COLS + j] * b[j];
+        b[i] = v / h[i * COLS + i];
+    }
+    ss_chain_set_state(&g_chain, base, start);
+    g_chain.started = 1; /* warm: one plain iteration, no cold phase */
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &health);
+    for (j = 0; j < 2 * N; ++j) {
+        const double dense_deg = (double)start[j] + b[3 + j] * 180.0 / PI_D;
+        const double d = fabs(dense_deg - (double)out.joint[j / 2][j % 2]);
+        if (d > worst) worst = d;
+    }
+#ifdef SS_USE_FLOAT
+    check(worst < 2e-2, "heading %d: one step equals the dense normal equations' (%.3g deg)", heading, worst);
+#else
+    check(worst < 1e-6, "heading %d: one step equals the dense normal equations' (%.3g deg)", heading, worst);
+#endif
+    check(health.iterations == 1, "heading %d: one iteration as asked (%d)", heading, health.iterations);
+}
+
 /* After convergence on noisy data the IRLS gradient J^T W r vanishes (the first-order condition). */
 static void test_stationary(void) {
     enum { N = 8, ROWS = 3 * (N + 1), COLS = 2 * N + 3 };
@@ -597,6 +661,8 @@ int main(void) {
     test_jacobian(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_ALL);
     test_jacobian(SS_JOINT_ORDER_XY, SS_CHAIN_HEADING_ALL);
     test_jacobian(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_BASE);
+    test_step_equals_dense(SS_CHAIN_HEADING_ALL);
+    test_step_equals_dense(SS_CHAIN_HEADING_NONE);
     test_stationary();
     test_cold_start();
     test_disturbed_flagged();
