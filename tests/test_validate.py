@@ -115,7 +115,7 @@ def test_noise_free_algorithm_and_virtual_model_agree_to_1e_9(tmp_path, robot_fi
     worst = max(errors.items(), key=lambda kv: kv[1])
     assert worst[1] < 1e-9, worst
     s = r["hil"]["summary"]
-    for key in ("max_joint_error_deg", "max_position_error_mm", "max_distance_mm", "max_orientation_error_deg",
+    for key in ("max_joint_error_deg", "max_position_error_mm", "max_distance_mm", "max_euler_error_deg",
                 "max_rotation_error_deg"):
         assert 0 <= s[key]["value"] < 1e-9
     assert r["hil"]["agreement"]["within_tolerance"] is True
@@ -238,7 +238,8 @@ def test_truth_statistics_against_known_truth(tmp_path, robot_file, robot):
     assert (j1y["mean"], j1y["mae"], j1y["max"]) == pytest.approx((0.25, 0.25, 0.25), abs=1e-6)
     gyaw = acc["bodies"][-1]["yaw_deg"]
     assert (gyaw["mean"], gyaw["mae"], gyaw["max"]) == pytest.approx((0.5, 0.5, 0.5), abs=1e-6)
-    true_yaw = np.unwrap(truth[:, columns.index("g_yaw_deg")], period=360)
+    true_yaw = truth[:, columns.index("g_yaw_deg")]
+    assert 0 < gyaw["range"] < 180 and np.ptp(true_yaw) < 180  # no wrap in this motion: the plain max - min
     assert gyaw["range"] == pytest.approx(np.ptp(true_yaw), abs=1e-6)
     others = {key: v for key, v in all_errors(acc).items()
               if key not in {("p3", "x_mm"), ("p3", "distance_mm"), ("j1", "theta_y_deg"), ("g", "yaw_deg"),
@@ -485,3 +486,56 @@ def test_command_line_help_and_usage(capsys):
     with pytest.raises(SystemExit) as e:
         main(["validate"])
     assert e.value.code == 2
+
+
+# ---- orientation errors: rotation angle, wrapping, ranges ----
+
+def test_wrap_deg_is_half_open_at_minus_180_and_exact_for_small_differences():
+    from snakesense.model.rotations import wrap_deg
+
+    d = np.array([180.0, -180.0, 540.0, -540.0, 190.0, -190.0, 359.5, -359.5, 0.0, 1e-14, -3e-15, 179.999])
+    want = np.array([180.0, 180.0, 180.0, 180.0, -170.0, 170.0, -0.5, 0.5, 0.0, 1e-14, -3e-15, 179.999])
+    got = wrap_deg(d)
+    assert np.all((got > -180.0) & (got <= 180.0))
+    assert got[:2].tolist() == [180.0, 180.0]
+    assert got[8:].tolist() == want[8:].tolist()  # exactly: rounding errors of 1e-14 are not quantised
+    assert got == pytest.approx(want, abs=1e-12)
+    assert validate.wrap_deg is wrap_deg
+
+
+def test_angle_range_is_the_shortest_arc_holding_every_value():
+    assert validate.angle_range_deg(np.array([170.0, 175.0, -175.0, -170.0])) == pytest.approx(20.0)
+    assert validate.angle_range_deg(np.array([-30.0, 10.0, 45.0])) == pytest.approx(75.0)
+    assert validate.angle_range_deg(np.array([12.5, 12.5])) == 0.0
+    turning = np.linspace(-180.0, 605.7, 5000)          # an unwrapped roll that turned 785.7 deg
+    wrapped = validate.wrap_deg(turning)
+    assert np.ptp(np.unwrap(wrapped, period=360.0)) == pytest.approx(785.7)  # what version 1 reported
+    assert 359.0 < validate.angle_range_deg(wrapped) <= 360.0
+
+
+def gimbal_series(label, pitch_deg, twist_deg):
+    """One body at pitch ``pitch_deg`` whose orientation is turned by ``twist_deg`` about its own z axis."""
+    from snakesense.model.rotations import euler_deg_from_matrix, matrix_from_euler_deg
+
+    frames = len(pitch_deg)
+    base = matrix_from_euler_deg(np.stack([np.full(frames, 10.0), pitch_deg, np.full(frames, -40.0)], axis=-1))
+    turn = matrix_from_euler_deg(np.stack([np.zeros(frames), np.zeros(frames), twist_deg], axis=-1))
+    m = (base @ turn)[:, None].repeat(2, axis=1)  # P1 and G
+    return validate.Series(label, np.zeros((frames, 1, 2)), np.zeros((frames, 2, 3)), euler_deg_from_matrix(m), m)
+
+
+def test_headline_is_the_rotation_angle_not_a_gimbal_lock_euler_artefact():
+    t_s = np.arange(50) / 50.0
+    pitch = np.linspace(60.0, 89.8, 50)                 # towards gimbal lock
+    truth = gimbal_series("truth", pitch, np.zeros(50))
+    estimate = gimbal_series("estimate", pitch, np.full(50, 2.0))   # 2 deg off, everywhere
+    c = validate.compare(estimate, truth, t_s, 1)
+    s = c["summary"]
+    assert s["max_rotation_error_deg"]["value"] == pytest.approx(2.0, abs=1e-9)
+    assert s["max_euler_error_deg"]["value"] > 20.0     # roll and yaw of a 2 deg turn near pitch 90
+    assert s["max_euler_error_deg"]["reference_pitch_deg"] == pytest.approx(89.8, abs=1e-6)
+    line = validate.summary_lines({"accuracy": c})[0]
+    assert "max orientation error 2 deg (P1, rotation angle)" in line, line
+    assert f"{s['max_euler_error_deg']['value']:.3g}" not in line
+    page = report_module._summary(c)
+    assert "largest orientation error: <b>2 deg</b> on P1" in page and "near gimbal lock" in page

@@ -16,8 +16,9 @@ Runs snakesense's algorithm (the C core on --input, or the SHAPE.csv of --shape 
 elsewhere, e.g. on the robot's microcontroller) and the virtual model (Pinocchio on the
 robot's URDF, with its own joint extraction) on the same sensor data, and reports per joint
 the errors of theta_x, theta_y (deg) and per platform P1..Pn and G the errors of x, y, z
-(mm) and roll, pitch, yaw (deg, wrapped to +-180): mean, MAE, RMSE, max and the variation
-range of the reference. With --truth (a SHAPE.csv of the true motion) also the estimate
+(mm), roll, pitch, yaw (deg, differences wrapped to (-180, 180]) and the rotation angle
+between the two orientations (deg, free of gimbal-lock artefacts; the summary's orientation
+error): mean, MAE, RMSE, max and the variation range of the reference. With --truth (a SHAPE.csv of the true motion) also the estimate
 against ground truth. Rows are matched by t_s (to 1 us).
 
 Writes DIR/report.json, DIR/report.html (self-contained) and PNG figures in the style of

@@ -10,6 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def wrap_deg(d: np.ndarray) -> np.ndarray:
+    """Angles or angle differences into (-180, 180] degrees; values already there come back exactly
+    (a difference of 1e-14 deg stays 1e-14, not a multiple of 180's rounding step)."""
+    d = np.asarray(d, dtype=np.float64)
+    return d - 360.0 * np.ceil((d - 180.0) / 360.0)
+
+
 def matrix_from_euler_deg(rpy_deg: np.ndarray) -> np.ndarray:
     """(..., 3) roll, pitch, yaw degrees -> (..., 3, 3) Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
     a, b, g = np.moveaxis(np.radians(rpy_deg), -1, 0)

@@ -35,10 +35,10 @@ import numpy as np
 from .._version import __version__
 from ..io.csv import read_angles, shape_columns
 from ..model import Robot
-from ..model.rotations import matrix_from_euler_deg
+from ..model.rotations import matrix_from_euler_deg, wrap_deg
 from . import report
 
-SCHEMA = "snakesense-validate-hil/1"
+SCHEMA = "snakesense-validate-hil/2"
 DEFAULT_TOLERANCE_MM = 1e-6   # --check: algorithm vs virtual model, positions
 DEFAULT_TOLERANCE_DEG = 1e-6  # --check: joint angles and orientations (the paper: < 1e-6 deg)
 CHUNK_FRAMES = 2000           # frames per call of the virtual model (progress bar steps)
@@ -229,9 +229,18 @@ def run_virtual(robot: Robot, angles: np.ndarray, kind: str, steps: Steps | None
 
 # ---- statistics ----
 
-def wrap_deg(d: np.ndarray) -> np.ndarray:
-    """Angle differences into [-180, 180)."""
-    return (np.asarray(d) + 180.0) % 360.0 - 180.0
+def angle_range_deg(a: np.ndarray) -> float:
+    """The length of the shortest arc of the circle that holds every angle of ``a`` (degrees, 0..360).
+
+    An angle that swings from 170 to -170 deg has a range of 20 deg, and one that turns round
+    and round (a yaw through gimbal lock) at most 360 deg, never the sum of its turns.
+    """
+    s = np.sort(np.asarray(a, dtype=np.float64) % 360.0)
+    if len(s) < 2:
+        return 0.0
+    gaps = np.diff(s)
+    largest = max(float(gaps.max()), 360.0 - float(s[-1] - s[0]))  # the gap across 0 deg too
+    return max(0.0, 360.0 - largest)
 
 
 def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -241,14 +250,14 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _stats(error: np.ndarray, ref: np.ndarray | None, t_s: np.ndarray, angle: bool = False) -> dict:
-    """mean (signed), mae, rmse, max |error|, t_max_s, and range (max - min) of the reference signal."""
+    """mean (signed), mae, rmse, max |error|, t_max_s, and range of the reference signal (for angles
+    the shortest arc holding every value, ``angle_range_deg``)."""
     abs_error = np.abs(error)
     k = int(np.argmax(abs_error))
     out = {"mean": float(np.mean(error)), "mae": float(np.mean(abs_error)),
            "rmse": float(np.sqrt(np.mean(error ** 2))), "max": float(abs_error[k]), "t_max_s": float(t_s[k])}
     if ref is not None:
-        signal = np.unwrap(ref, period=360.0) if angle else ref
-        out["range"] = float(np.ptp(signal))
+        out["range"] = angle_range_deg(ref) if angle else float(np.ptp(ref))
     return out
 
 
@@ -280,12 +289,16 @@ def compare(subject: Series, ref: Series, t_s: np.ndarray, modules: int) -> dict
         best = max(((r[f]["max"], r[key], f) for r in rows for f in fields), key=lambda x: x[0])
         return {"value": best[0], key: best[1], "quantity": best[2]}
 
+    euler = worst(bodies, "body", ("roll_deg", "pitch_deg", "yaw_deg"))
+    b = names.index(euler["body"])
+    k = int(np.flatnonzero(t_s == bodies[b][euler["quantity"]]["t_max_s"])[0])
+    euler["reference_pitch_deg"] = float(ref.rpy_deg[k, b, 1])  # near +-90: gimbal lock, roll and yaw ill-defined
     summary = {
         "max_joint_error_deg": worst(joints, "joint", ("theta_x_deg", "theta_y_deg")),
         "max_position_error_mm": worst(bodies, "body", ("x_mm", "y_mm", "z_mm")),
         "max_distance_mm": worst(bodies, "body", ("distance_mm",)),
-        "max_orientation_error_deg": worst(bodies, "body", ("roll_deg", "pitch_deg", "yaw_deg")),
         "max_rotation_error_deg": worst(bodies, "body", ("rotation_deg",)),
+        "max_euler_error_deg": euler,
     }
     return {"subject": subject.label, "reference": ref.label, "joints": joints, "bodies": bodies, "summary": summary}
 
@@ -293,7 +306,7 @@ def compare(subject: Series, ref: Series, t_s: np.ndarray, modules: int) -> dict
 def agreement(comparison: dict, tolerance_mm: float, tolerance_deg: float) -> dict:
     """Whether every error of a comparison is within the tolerances."""
     s = comparison["summary"]
-    deg = max(s["max_joint_error_deg"]["value"], s["max_orientation_error_deg"]["value"],
+    deg = max(s["max_joint_error_deg"]["value"], s["max_euler_error_deg"]["value"],
               s["max_rotation_error_deg"]["value"])
     mm = max(s["max_position_error_mm"]["value"], s["max_distance_mm"]["value"])
     return {"tolerance_mm": tolerance_mm, "tolerance_deg": tolerance_deg,
@@ -451,17 +464,22 @@ def _umask() -> int:
 
 
 def summary_lines(result: dict) -> list[str]:
-    """A few lines for the terminal: the largest errors of each comparison."""
+    """A few lines for the terminal: the largest errors of each comparison.
+
+    The orientation error is the angle of the rotation between the two orientations
+    (convention-free); Euler-angle differences can be far larger near gimbal lock and are in
+    the report only.
+    """
     lines = []
     for key, title in (("hil", "algorithm vs virtual model"), ("accuracy", "estimate vs truth")):
         c = result.get(key)
         if not c:
             continue
         s = c["summary"]
-        j, p, o = s["max_joint_error_deg"], s["max_position_error_mm"], s["max_orientation_error_deg"]
+        j, p, o = s["max_joint_error_deg"], s["max_position_error_mm"], s["max_rotation_error_deg"]
         text = (f"{title}: max joint error {j['value']:.3g} deg (joint {j['joint']} {j['quantity'][:7]}), "
                 f"max position error {p['value']:.3g} mm ({p['body'].upper()} {p['quantity'][0]}), "
-                f"max orientation error {o['value']:.3g} deg ({o['body'].upper()} {o['quantity'].split('_')[0]})")
+                f"max orientation error {o['value']:.3g} deg ({o['body'].upper()}, rotation angle)")
         if "agreement" in c:
             a = c["agreement"]
             text += (f"; within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg" if a["within_tolerance"]

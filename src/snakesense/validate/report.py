@@ -20,6 +20,7 @@ MAX_PLOT_POINTS = 4000
 TITLES = {"hil": ("Algorithm vs virtual model (HIL)", "snakesense", "virtual model"),
           "accuracy": ("Estimate vs truth (accuracy)", "estimate", "truth")}
 FIGURE_KINDS = ("joints", "positions", "orientations", "g")
+GIMBAL_NOTE_PITCH_DEG = 80.0  # |pitch| from which the page calls an Euler error a gimbal-lock one
 
 
 def _plt():
@@ -200,15 +201,18 @@ def _tables(c: dict) -> str:
 
 def _summary(c: dict) -> str:
     s = c["summary"]
-    j, p, o, r = (s["max_joint_error_deg"], s["max_position_error_mm"], s["max_orientation_error_deg"],
-                  s["max_rotation_error_deg"])
+    j, p, r, o = (s["max_joint_error_deg"], s["max_position_error_mm"], s["max_rotation_error_deg"],
+                  s["max_euler_error_deg"])
+    euler = (f"Euler angles (roll, pitch, yaw) differ by up to {_num(o['value'])} deg on {o['body'].upper()} "
+             f"({_html.escape(o['quantity'])}, at a reference pitch of {o['reference_pitch_deg']:.1f} deg")
+    if abs(o["reference_pitch_deg"]) >= GIMBAL_NOTE_PITCH_DEG:
+        euler += ": near gimbal lock, where roll and yaw are ill-defined"
     items = [
         f"largest joint-angle error: <b>{_num(j['value'])} deg</b> on joint {j['joint']} "
         f"({_html.escape(j['quantity'])})",
         f"largest position error: <b>{_num(p['value'])} mm</b> on {p['body'].upper()} ({_html.escape(p['quantity'])})",
-        f"largest orientation error: <b>{_num(o['value'])} deg</b> on {o['body'].upper()} "
-        f"({_html.escape(o['quantity'])}); largest rotation angle between the two: {_num(r['value'])} deg "
-        f"on {r['body'].upper()}",
+        f"largest orientation error: <b>{_num(r['value'])} deg</b> on {r['body'].upper()} (the angle of the "
+        f"rotation between the two orientations); {euler})",
     ]
     if "agreement" in c:
         a = c["agreement"]
@@ -275,8 +279,10 @@ def html(result: dict, directory: Path) -> str:
         f"<tr><th>version</th><td>snakesense {e(result['snakesense_version'])}, schema {e(result['schema'])}</td></tr>",
         "</tbody></table>",
         "<p>MAE: mean absolute error; max: largest absolute error; range: variation (max &minus; min) of the "
-        "reference signal; angle errors wrapped to &plusmn;180&deg;; rotation: angle of the rotation between the "
-        "two orientations (convention-free).</p>",
+        "reference signal, for angles the shortest arc that holds every value (at most 360&deg;); angle errors "
+        "wrapped to (&minus;180&deg;, 180&deg;]; rotation: the angle of the rotation between the two orientations "
+        "(convention-free, the orientation error to trust: Euler-angle errors can be far larger near pitch "
+        "&plusmn;90&deg;).</p>",
     ]
     for key in ("hil", "accuracy"):
         c = result.get(key)
