@@ -539,3 +539,84 @@ def test_headline_is_the_rotation_angle_not_a_gimbal_lock_euler_artefact():
     assert f"{s['max_euler_error_deg']['value']:.3g}" not in line
     page = report_module._summary(c)
     assert "largest orientation error: <b>2 deg</b> on P1" in page and "near gimbal lock" in page
+
+
+# ---- the figures answer their questions ----
+
+def wrapping_series(label, frames, turn_deg):
+    """One platform (and G) whose yaw turns through +-180 deg, turned by ``turn_deg`` about its own x axis."""
+    from snakesense.model.rotations import euler_deg_from_matrix, matrix_from_euler_deg
+
+    yaw = validate.wrap_deg(np.linspace(120.0, 260.0, frames))
+    base = matrix_from_euler_deg(np.stack([np.full(frames, 5.0), np.full(frames, 20.0), yaw], axis=-1))
+    m = (base @ matrix_from_euler_deg(np.array([turn_deg, 0.0, 0.0])))[:, None].repeat(2, axis=1)
+    joint = np.stack([np.linspace(-10, 10, frames), np.full(frames, 3.0 + turn_deg)], axis=-1)[:, None]
+    xyz = np.stack([np.zeros(frames), np.zeros(frames), np.full(frames, 50.0 + turn_deg)], axis=-1)[:, None]
+    return validate.Series(label, joint, xyz.repeat(2, axis=1), euler_deg_from_matrix(m), m)
+
+
+@pytest.mark.parametrize("turn_deg", [1e-12, 0.5])   # HIL-sized and accuracy-sized differences
+def test_figures_show_both_curves_wrapped_angles_log_errors_and_the_rotation_angle(turn_deg):
+    import matplotlib.pyplot as plt
+
+    frames = 900
+    t_s = np.arange(frames) / 100.0
+    ref, subject = wrapping_series("virtual model", frames, 0.0), wrapping_series("snakesense", frames, turn_deg)
+    c = validate.compare(subject, ref, t_s, 1)
+    c["agreement"] = validate.agreement(c, 1e-6, 1e-6)
+    fig = report_module.make_figure("orientations", "hil", t_s, subject, ref, c)
+    try:
+        axes = {ax.get_label(): ax for ax in fig.axes}
+        # row 1: no line jumps across the plot where the yaw wraps; reference thick and pale under a thin line
+        yaw = axes["signal:yaw_deg"]
+        assert len(yaw.lines) == 2
+        for line in yaw.lines:
+            y = np.asarray(line.get_ydata(), dtype=float)
+            steps = np.abs(np.diff(y))
+            assert np.nanmax(steps) < 10.0, "a wrap streak from +180 to -180"
+            assert np.isnan(y).any()  # the line is broken where the yaw wraps
+        ref_line, subject_line = yaw.lines
+        assert ref_line.get_linewidth() >= 3 * subject_line.get_linewidth()
+        assert ref_line.get_alpha() < 0.5 and ref_line.get_zorder() < subject_line.get_zorder()
+        # row 2: errors on a log scale; the rotation angle beside roll, pitch, yaw
+        for key in ("roll_deg", "pitch_deg", "yaw_deg", "rotation_deg"):
+            assert axes[f"error:{key}"].get_yscale() == "log", key
+        rotation = np.asarray(axes["error:rotation_deg"].lines[0].get_ydata(), dtype=float)
+        # independently: the angle of ref^T subject from its trace
+        rt = np.einsum("tji,tjk->tik", ref.p0_from_body[:, 0], subject.p0_from_body[:, 0])
+        angle = np.degrees(np.arccos(np.clip((np.trace(rt, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        assert np.nanmax(rotation) == pytest.approx(turn_deg, rel=1e-3 if turn_deg > 1e-6 else 0.5)
+        if turn_deg > 1e-6:
+            assert np.nanmax(rotation) == pytest.approx(angle.max(), rel=1e-6)
+        lo, hi = axes["error:rotation_deg"].get_ylim()
+        assert lo < np.nanmin(rotation) and np.nanmax(rotation) < hi and hi / lo >= 100
+        # row 3: MAE and max bars of report.json's numbers, and the --check tolerance
+        bars = axes["bars:rotation_deg"]
+        heights = [p.get_height() for p in bars.patches]
+        assert heights == pytest.approx([c["bodies"][0]["rotation_deg"]["mae"], c["bodies"][1]["rotation_deg"]["mae"],
+                                         c["bodies"][0]["rotation_deg"]["max"], c["bodies"][1]["rotation_deg"]["max"]])
+        assert any(np.allclose(line.get_ydata(), 1e-6) for line in bars.lines)
+    finally:
+        plt.close(fig)
+
+
+def test_figures_draw_at_most_five_curves_over_time_and_every_joint_in_the_bars():
+    import matplotlib.pyplot as plt
+
+    robot = Robot(20, 20.0, 20.0, joint_limit_deg=40.0)
+    t_s, joint_deg = make_motion(robot, "random", 2.0, 50.0, 1)
+    truth = robot.forward(joint_deg)
+    estimate = robot.forward(joint_deg + 0.2)
+    series = [validate.Series(label, s.joint_deg.copy(), s.xyz_mm.copy(), s.rpy_deg.copy(), s.p0_from_body.copy())
+              for label, s in (("estimate", estimate), ("truth", truth))]
+    c = validate.compare(*series, np.asarray(t_s), robot.modules)
+    fig = report_module.make_figure("joints", "accuracy", np.asarray(t_s), *series, c)
+    try:
+        axes = {ax.get_label(): ax for ax in fig.axes}
+        assert len(axes["signal:theta_x_deg"].lines) == 2 * 5
+        assert len(axes["error:theta_x_deg"].lines) == 5
+        assert len(axes["bars:theta_x_deg"].patches) == 2 * 20
+        assert [t.get_text() for t in axes["bars:theta_x_deg"].get_xticklabels()] == [str(j) for j in range(1, 21)]
+        assert "joint 1, joint 6, joint 11, joint 15, joint 20 of the 20 joints" in fig._suptitle.get_text()
+    finally:
+        plt.close(fig)

@@ -17,6 +17,13 @@ def wrap_deg(d: np.ndarray) -> np.ndarray:
     return d - 360.0 * np.ceil((d - 180.0) / 360.0)
 
 
+def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Geodesic angle between rotation matrices (..., 3, 3): the angle of the rotation a^T b, degrees,
+    from the Frobenius distance |a - b| = 2 sqrt(2) sin(angle / 2) (accurate for small angles)."""
+    frob = np.sqrt(np.sum((np.asarray(a) - np.asarray(b)) ** 2, axis=(-1, -2)))
+    return np.degrees(2.0 * np.arcsin(np.minimum(1.0, frob / (2.0 * np.sqrt(2.0)))))
+
+
 def matrix_from_euler_deg(rpy_deg: np.ndarray) -> np.ndarray:
     """(..., 3) roll, pitch, yaw degrees -> (..., 3, 3) Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
     a, b, g = np.moveaxis(np.radians(rpy_deg), -1, 0)

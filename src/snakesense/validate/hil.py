@@ -35,7 +35,7 @@ import numpy as np
 from .._version import __version__
 from ..io.csv import read_angles, shape_columns
 from ..model import Robot
-from ..model.rotations import matrix_from_euler_deg, wrap_deg
+from ..model.rotations import matrix_from_euler_deg, rotation_angle_deg, wrap_deg
 from . import report
 
 SCHEMA = "snakesense-validate-hil/2"
@@ -243,12 +243,6 @@ def angle_range_deg(a: np.ndarray) -> float:
     return max(0.0, 360.0 - largest)
 
 
-def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Geodesic angle between rotation matrices (..., 3, 3), degrees; accurate for small angles."""
-    frob = np.sqrt(np.sum((a - b) ** 2, axis=(-1, -2)))
-    return np.degrees(2.0 * np.arcsin(np.minimum(1.0, frob / (2.0 * math.sqrt(2.0)))))
-
-
 def _stats(error: np.ndarray, ref: np.ndarray | None, t_s: np.ndarray, angle: bool = False) -> dict:
     """mean (signed), mae, rmse, max |error|, t_max_s, and range of the reference signal (for angles
     the shortest arc holding every value, ``angle_range_deg``)."""
@@ -444,7 +438,8 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
     target.parent.mkdir(parents=True, exist_ok=True)
     temp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
-        result["figures"] = report.write_figures(temp, t_s, series, robot.modules, step=steps.update)
+        result["figures"] = report.write_figures(temp, t_s, series, {k: result[k] for k in series},
+                                                  step=steps.update)
         with open(temp / "report.json", "w", encoding="utf-8") as f:
             json.dump(result, f, indent=1, allow_nan=False)
             f.write("\n")
