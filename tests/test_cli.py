@@ -79,7 +79,7 @@ def expected_table(robot, t_s, euler_deg):
     s = robot.shape(euler_deg)
     n, frames = robot.modules, len(t_s)
     poses = np.concatenate([s.xyz_mm, s.rpy_deg], axis=2).reshape(frames, 6 * (n + 1))
-    return np.column_stack([t_s, s.joint_deg.reshape(frames, 2 * n), poses])
+    return np.column_stack([t_s, s.joint_deg.reshape(frames, 2 * n), poses, s.twist_deg])
 
 
 # ---- shape ----
@@ -91,8 +91,10 @@ def test_shape_matches_robot_shape(tmp_path, robot_file, robot, angles, capsys):
     assert rc == 0, stderr
     header, table = load_shape(out)
     assert header == shape_columns(robot)
-    assert len(header) == 1 + 2 * 3 + 6 * 4 and header[:3] == ["t_s", "j1_x_deg", "j1_y_deg"]
-    assert header[-6:] == ["g_x_mm", "g_y_mm", "g_z_mm", "g_roll_deg", "g_pitch_deg", "g_yaw_deg"]
+    assert len(header) == 1 + 2 * 3 + 6 * 4 + 3 and header[:3] == ["t_s", "j1_x_deg", "j1_y_deg"]
+    assert header[25:31] == ["g_x_mm", "g_y_mm", "g_z_mm", "g_roll_deg", "g_pitch_deg", "g_yaw_deg"]
+    assert header[31:] == ["j1_twist_deg", "j2_twist_deg", "j3_twist_deg"]  # appended: the columns before keep
+    # their places for readers that go by position
     np.testing.assert_allclose(table, expected_table(robot, t_s, euler_deg), rtol=0, atol=5.1e-7)
     assert "50 rows" in stderr and "max |twist|" in stderr and "joint" in stderr
     assert stdout == ""
@@ -116,8 +118,11 @@ def test_summary_reports_the_largest_twist(tmp_path, robot_file, robot, angles, 
     rc, _, stderr = run(["shape", robot_file, path, "-o", tmp_path / "s.csv"], capsys)
     assert rc == 0
     assert "max |twist| 7.500 deg on joint 2 (t_s 0.17)" in stderr
-    _, table = load_shape(tmp_path / "s.csv")
+    header, table = load_shape(tmp_path / "s.csv")
     np.testing.assert_allclose(table[17, 3:5], [tx, ty], atol=1e-6)  # the U-joint part is unchanged
+    twist = table[:, [header.index(f"j{j}_twist_deg") for j in (1, 2, 3)]]
+    assert twist[17, 1] == pytest.approx(-7.5, abs=1e-6)  # the twist is in the file, per joint and frame
+    assert np.abs(np.delete(twist, 17, axis=0)).max() < 1e-6 and abs(twist[17, 0]) < 1e-6
 
 
 def test_columns_in_any_order_with_extra_columns(tmp_path, robot_file, robot, angles, capsys):

@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 import select
 import signal
 import subprocess
@@ -195,6 +196,34 @@ def test_a_sensor_that_stops_is_reported_stale_within_max_age_and_the_run_goes_o
     assert all(np.isfinite(g).all() for _, g, _, _ in collect.results[-20:])
 
 
+
+def test_a_recording_names_the_stale_sensor_in_each_row_and_holds_the_twist(tmp_path, robot3):
+    log = tmp_path / "stops.log"
+    write_can_log(log, 3, seconds=1.6, silent_from_s=0.8, silent_node=2)
+    collect = Collect()
+    with open_source(f"replay:{log}", robot3) as source:
+        pipeline = Pipeline(robot3, source, rate_hz=100.0, max_age_ms=50.0, outputs=[collect])
+        pipeline.start_recording(tmp_path / "rec")
+        stats = pipeline.run(seconds=WAIT_S)
+        pipeline.close()
+    recorded = [r[0] for r in collect.results if "missing" not in r[0].state]
+    want = ["degraded:P2" if f.state == ("ok", "ok", "stale", "ok") else "ok" for f in recorded]
+    assert all(f.state in (("ok",) * 4, ("ok", "ok", "stale", "ok")) for f in recorded)
+    assert want.count("degraded:P2") > 30 and want.count("ok") > 30
+    for name in ("angles.csv", "shape.csv"):
+        lines = (tmp_path / "rec" / name).read_text().splitlines()
+        assert lines[0].endswith(",status")
+        assert [line.rsplit(",", 1)[1] for line in lines[1:]] == want, name
+    columns = shape_columns(robot3)
+    table = np.loadtxt(tmp_path / "rec" / "shape.csv", delimiter=",", skiprows=1, ndmin=2, usecols=range(len(columns)))
+    with read_angles(tmp_path / "rec" / "angles.csv", robot3) as reader:
+        angles = np.concatenate([c.angles for c in reader])
+    twist = table[:, [columns.index(f"j{j}_twist_deg") for j in range(1, 4)]]
+    np.testing.assert_allclose(twist, robot3.shape(angles).twist_deg, atol=1e-4)
+    assert np.abs(twist).max() > 0.01  # the test angles are not U-joint rotations: the twist is there to see
+    assert stats.degraded >= want.count("degraded:P2")
+
+
 def test_a_slow_cycle_is_an_overrun_and_its_ticks_are_skipped_not_queued(tmp_path, robot3):
     csv = tmp_path / "angles.csv"
     write_angles_csv(csv, 3, seconds=1.0)
@@ -230,8 +259,11 @@ def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp
     assert stats.ended == "source ended"
     assert stats.frames == len(t_s) - 1  # frame k at t0 + k periods holds row k: the first is at t0 + 1 period
     run_shape(robot, tmp_path / "rec" / "angles.csv", tmp_path / "reference.csv")
-    recorded = (tmp_path / "rec" / "shape.csv").read_bytes()
-    assert recorded == (tmp_path / "reference.csv").read_bytes()
+    recorded = (tmp_path / "rec" / "shape.csv").read_text().splitlines()
+    assert recorded[0] == ",".join(shape_columns(robot)) + ",status"
+    assert all(line.endswith(",ok") for line in recorded[1:])  # a replay's sensors are never stale
+    assert "\n".join(line.removesuffix(",status").removesuffix(",ok") for line in recorded) + "\n" == \
+        (tmp_path / "reference.csv").read_text()
     with read_angles(tmp_path / "rec" / "angles.csv", robot) as reader:
         angles = np.concatenate([c.angles for c in reader])
     np.testing.assert_allclose(angles, sensor_angles(t_s[1:], 4), atol=1e-6)
@@ -260,8 +292,10 @@ def test_record_commands_from_another_thread_start_and_stop_a_recording(tmp_path
     assert replies["bad"] == {"ok": False, "error": 'record needs "on": true or false'}
     rows = replies["off"]["rows"]
     assert 0 < rows <= pipeline.stats.frames  # about 40: 0.4 s at 100 Hz
-    table = np.loadtxt(os.path.join(replies["on"]["dir"], "shape.csv"), delimiter=",", skiprows=1, ndmin=2)
-    assert table.shape == (rows, len(shape_columns(robot3)))
+    columns = len(shape_columns(robot3))
+    table = np.loadtxt(os.path.join(replies["on"]["dir"], "shape.csv"), delimiter=",", skiprows=1, ndmin=2,
+                       usecols=range(columns))
+    assert table.shape == (rows, columns)
 
 
 def test_recorder_refuses_to_overwrite_a_recording(tmp_path, robot3):
@@ -297,15 +331,16 @@ def wait_for_line(proc, text, timeout_s=WAIT_S):
 
 
 def check_record_files(directory, robot):
-    """Every row of both files has the full column count; both are readable; returns the row count."""
+    """Every row of both files has the full column count and a status; both are readable; returns the row count."""
     counts = []
     for name, columns in (("angles.csv", angles_header(robot)), ("shape.csv", shape_columns(robot))):
         text = (directory / name).read_text()
         assert text.endswith("\n")
         lines = text.splitlines()
-        assert lines[0].split(",") == columns
-        assert all(len(line.split(",")) == len(columns) for line in lines[1:])
-        table = np.loadtxt(directory / name, delimiter=",", skiprows=1, ndmin=2)
+        assert lines[0].split(",") == columns + ["status"]
+        assert all(len(line.split(",")) == len(columns) + 1 for line in lines[1:])
+        assert all(re.fullmatch(r"ok|degraded:P\d+(\+P\d+)*", line.rsplit(",", 1)[1]) for line in lines[1:])
+        table = np.loadtxt(directory / name, delimiter=",", skiprows=1, ndmin=2, usecols=range(len(columns)))
         assert np.isfinite(table).all()
         counts.append(len(lines) - 1)
     with read_angles(directory / "angles.csv", robot) as reader:

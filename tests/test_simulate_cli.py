@@ -62,7 +62,7 @@ def joint_and_position_errors(robot, estimate, truth):
     (h1, s), (h2, t) = estimate, truth
     assert h1 == h2 == shape_columns(robot)
     assert np.array_equal(s[:, 0], t[:, 0])
-    joints = [c for c, name in enumerate(h1) if name.startswith("j")]
+    joints = [c for c, name in enumerate(h1) if name.startswith("j") and not name.endswith("_twist_deg")]
     positions = [c for c, name in enumerate(h1) if name.endswith("_mm")]
     return s[:, joints] - t[:, joints], s[:, positions] - t[:, positions]
 
@@ -92,9 +92,12 @@ def test_truth_poses_are_the_forward_kinematics_of_its_joint_angles(robot_file, 
     _, t = read_csv(truth)
     n = robot.modules
     core = robot.forward(t[:, 1 : 1 + 2 * n].reshape(len(t), n, 2))  # snakesense's own kinematics
-    poses = t[:, 1 + 2 * n :].reshape(len(t), n + 1, 6)
+    poses = t[:, 1 + 2 * n : 1 + 2 * n + 6 * (n + 1)].reshape(len(t), n + 1, 6)
     assert np.abs(poses[:, :, :3] - core.xyz_mm).max() < 1e-5
     assert np.abs(poses[:, :, 3:] - core.rpy_deg).max() < 1e-5
+    header, _ = read_csv(truth)
+    assert header[-n:] == [f"j{j}_twist_deg" for j in range(1, n + 1)]
+    assert np.array_equal(t[:, -n:], np.zeros((len(t), n)))  # a true U-joint has no twist: 0, written as 0.000000
 
 
 def test_the_same_seed_gives_identical_files_and_another_seed_does_not(robot_file, tmp_path):

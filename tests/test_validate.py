@@ -66,7 +66,9 @@ def shape_rows(t_s, joint_deg, xyz_mm, rpy_deg):
 
 
 def write_shape(path, robot, table):
-    path.write_text(",".join(shape_columns(robot)) + "\n" + format_csv_rows(table, trim_first_column=True).decode())
+    """A SHAPE.csv without the twist columns (as written before they were added): still read."""
+    path.write_text(",".join(shape_columns(robot, twist=False)) + "\n"
+                    + format_csv_rows(table, trim_first_column=True).decode())
     return path
 
 
@@ -199,6 +201,19 @@ def test_injected_joint_offset_is_named_with_the_position_errors_the_geometry_gi
     assert run_hil(robot_file, angles, tmp_path / "report2", "--shape", shape, "--check") == 1
 
 
+def test_a_recordings_shape_csv_with_twist_and_status_columns_is_read(tmp_path, robot_file, robot):
+    """shape.csv of `snakesense run --record`: SHAPE.csv's columns with the twist, and a text status last."""
+    t_s, _, world = true_motion(robot)
+    angles = write_angles(tmp_path / "angles.csv", robot, t_s, world)
+    assert main(["shape", str(robot_file), str(angles), "-o", str(tmp_path / "all.csv"), "--quiet"]) == 0
+    lines = (tmp_path / "all.csv").read_text().splitlines()
+    assert lines[0].split(",")[-robot.modules:] == [f"j{j}_twist_deg" for j in range(1, robot.modules + 1)]
+    status = ["status"] + ["ok" if k % 7 else "degraded:P1+P3" for k in range(len(lines) - 1)]
+    (tmp_path / "rec.csv").write_text("\n".join(f"{line},{s}" for line, s in zip(lines, status)) + "\n")
+    assert run_hil(robot_file, angles, tmp_path / "report", "--shape", tmp_path / "rec.csv") == 0
+    assert max(all_errors(load(tmp_path / "report")["hil"]).values()) < 1e-6
+
+
 def test_shape_at_a_lower_rate_is_matched_by_time(tmp_path, robot_file, robot):
     """A SHAPE.csv from an MCU running at a fifth of the sensor rate (the paper: 20 Hz of 100 Hz)."""
     t_s, _, world = true_motion(robot)
@@ -220,7 +235,7 @@ def test_truth_statistics_against_known_truth(tmp_path, robot_file, robot):
     t_s, joint_deg, world = true_motion(robot)
     angles = write_angles(tmp_path / "angles.csv", robot, t_s, world)
     truth = truth_table(robot, t_s, joint_deg)
-    columns = shape_columns(robot)
+    columns = shape_columns(robot, twist=False)
     shifted = truth.copy()
     shifted[:, columns.index("p3_x_mm")] += 2.0          # the estimate is 2 mm short in P3 x
     shifted[:, columns.index("j1_y_deg")] -= 0.25        # and 0.25 deg over in joint 1 theta_y
@@ -385,7 +400,7 @@ def test_errors_exit_2_and_write_nothing(tmp_path, robot_file, robot, capsys):
 
     fails(tmp_path / "nope.csv", expect=r"nope\.csv: angles file not found")
     fails(angles, "--truth", tmp_path / "nope.csv", expect=r"nope\.csv: --truth file not found")
-    header = ",".join(shape_columns(robot))
+    header = ",".join(shape_columns(robot, twist=False))
     body = format_csv_rows(truth, trim_first_column=True).decode().splitlines()
     bad = tmp_path / "bad.csv"
     cells = body[2].split(",")

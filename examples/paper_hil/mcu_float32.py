@@ -42,8 +42,9 @@ def euler_from_matrix(m: np.ndarray) -> np.ndarray:
     return np.degrees(np.stack([roll, pitch, yaw], axis=-1))
 
 
-def shape_float32(robot: Robot, euler_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(T, n+1, 3) sensor Euler angles -> joint_deg (T, n, 2), xyz_mm (T, n+1, 3), rpy_deg (T, n+1, 3), all float32."""
+def shape_float32(robot: Robot, euler_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(T, n+1, 3) sensor Euler angles -> joint_deg (T, n, 2), xyz_mm (T, n+1, 3), rpy_deg (T, n+1, 3) and
+    twist_deg (T, n), all float32."""
     if robot.joint_order != "yx" or any(any(s.rpy_deg) for s in robot.sensors):
         raise SystemExit("mcu_float32.py: only joint_order 'yx' and square-mounted sensors")
     a = np.radians(euler_deg.astype(F))
@@ -51,6 +52,7 @@ def shape_float32(robot: Robot, euler_deg: np.ndarray) -> tuple[np.ndarray, np.n
     rel = np.swapaxes(world[:, :-1], -1, -2) @ world[:, 1:]                       # R_(j-1)^T R_j
     ty = np.arctan2(-rel[..., 2, 0], rel[..., 0, 0])                             # nearest U-joint
     tx = np.arctan2(-rel[..., 1, 2], rel[..., 1, 1])
+    twist = np.arctan2(rel[..., 1, 0], np.hypot(rel[..., 0, 0], rel[..., 2, 0]))   # the residual twist
     joints = rot("y", ty) @ rot("x", tx)
     t, n = len(euler_deg), robot.modules
     r = np.broadcast_to(np.eye(3, dtype=F), (t, 3, 3)).copy()
@@ -66,7 +68,7 @@ def shape_float32(robot: Robot, euler_deg: np.ndarray) -> tuple[np.ndarray, np.n
     tool_rot = rot("z", tool[2]) @ rot("y", tool[1]) @ rot("x", tool[0])
     xyz[:, n] = p + np.einsum("tij,j->ti", r, np.asarray(robot.tool.xyz_mm, dtype=F))  # Eq. 9
     mats[:, n] = r @ tool_rot
-    return np.degrees(np.stack([tx, ty], axis=-1)), xyz, euler_from_matrix(mats)   # Eq. 8
+    return np.degrees(np.stack([tx, ty], axis=-1)), xyz, euler_from_matrix(mats), np.degrees(twist)   # Eq. 8
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,11 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         chunks = list(reader)
     t_s = np.concatenate([c.t_s for c in chunks])[:: args.every]
     euler = np.concatenate([c.angles for c in chunks])[:: args.every]
-    joint_deg, xyz, rpy = shape_float32(robot, euler)
-    assert joint_deg.dtype == xyz.dtype == rpy.dtype == F
+    joint_deg, xyz, rpy, twist = shape_float32(robot, euler)
+    assert joint_deg.dtype == xyz.dtype == rpy.dtype == twist.dtype == F
     frames = len(t_s)
     poses = np.concatenate([xyz, rpy], axis=-1).reshape(frames, -1).astype(np.float64)
-    table = np.column_stack([t_s, joint_deg.reshape(frames, -1).astype(np.float64), poses])
+    table = np.column_stack([t_s, joint_deg.reshape(frames, -1).astype(np.float64), poses, twist.astype(np.float64)])
     with atomic_output(args.output) as f:
         f.write((",".join(shape_columns(robot)) + "\n").encode())
         f.write(format_csv_rows(table, trim_first_column=True))

@@ -14,7 +14,8 @@ SHAPE_HELP = """\
 Reads ANGLES.csv (t_s and, per sensor i = 0..n, si_roll_deg, si_pitch_deg, si_yaw_deg,
 or si_qw, si_qx, si_qy, si_qz; any column order, other columns ignored) and writes
 SHAPE.csv: t_s, j1_x_deg, j1_y_deg, ..., then pj_x_mm, pj_y_mm, pj_z_mm, pj_roll_deg,
-pj_pitch_deg, pj_yaw_deg for j = 1..n and the same six for g_ (6 decimals).
+pj_pitch_deg, pj_yaw_deg for j = 1..n, the same six for g_, then j1_twist_deg ..
+jN_twist_deg, each joint's residual twist (the sensor-health signal; 6 decimals).
 The output appears only when the whole input was read without error."""
 
 

@@ -8,9 +8,10 @@ ignored. Plain CSV: comma separated, no quoted fields; blank lines are skipped. 
 must hold a finite number and every row as many cells as the header; the first bad cell is
 reported as ``FILE:LINE: column 'NAME' (column C): ...`` (LINE 1 is the header, C from 1).
 
-SHAPE.csv, written by ``ShapeWriter``: columns ``shape_columns(robot)``. Lengths (mm) and
-angles (degrees) have exactly 6 decimals (rounded as printf's %.6f); ``t_s`` has up to
-6 decimals (trailing zeros dropped, at least one kept).
+SHAPE.csv, written by ``ShapeWriter``: columns ``shape_columns(robot)`` (the joint angles, the
+poses, then each joint's residual twist). Lengths (mm) and angles (degrees) have exactly 6
+decimals (rounded as printf's %.6f); ``t_s`` has up to 6 decimals (trailing zeros dropped, at
+least one kept). A live run's recording adds a last ``status`` column (``frame_status``).
 """
 
 from __future__ import annotations
@@ -271,29 +272,56 @@ def read_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> Angl
 
 # ---- SHAPE.csv ----
 
-def shape_columns(robot: Robot) -> list[str]:
-    """The SHAPE.csv header: t_s, j1_x_deg, j1_y_deg, ..., then x,y,z mm and roll,pitch,yaw deg of P1..Pn and G."""
+def shape_columns(robot: Robot, twist: bool = True) -> list[str]:
+    """The SHAPE.csv header: t_s, j1_x_deg, j1_y_deg, ..., then x,y,z mm and roll,pitch,yaw deg of P1..Pn and G,
+    then (``twist``) j1_twist_deg .. jN_twist_deg. Readers need only the columns of ``twist=False``
+    (files written before the twist columns were added have only those)."""
     names = ["t_s"]
     names += [f"j{j}_{axis}_deg" for j in range(1, robot.modules + 1) for axis in "xy"]
     bodies = [f"p{j}" for j in range(1, robot.modules + 1)] + ["g"]
     pose = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
     names += [f"{body}_{p}" for body in bodies for p in pose]
+    if twist:  # appended, so that a reader of the columns before them by position keeps working
+        names += [f"j{j}_twist_deg" for j in range(1, robot.modules + 1)]
     return names
 
 
 def shape_table(t_s: np.ndarray, shape: Shape) -> np.ndarray:
-    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array."""
+    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array (columns ``shape_columns``)."""
     t_s = np.asarray(t_s, dtype=np.float64)
     frames, n = len(t_s), shape.modules
     if shape.frames != frames:
         raise ValueError(f"t_s has {frames} values but the shape {shape.frames} frames")
-    table = np.empty((frames, 1 + 2 * n + 6 * (n + 1)))
+    table = np.empty((frames, 1 + 2 * n + 6 * (n + 1) + n))
     table[:, 0] = t_s
     table[:, 1 : 1 + 2 * n] = shape.joint_deg.reshape(frames, 2 * n)
-    poses = table[:, 1 + 2 * n :].reshape(frames, n + 1, 6)
+    poses = table[:, 1 + 2 * n : 1 + 2 * n + 6 * (n + 1)].reshape(frames, n + 1, 6)
     poses[:, :, :3] = shape.xyz_mm
     poses[:, :, 3:] = shape.rpy_deg
+    table[:, 1 + 2 * n + 6 * (n + 1) :] = shape.twist_deg.reshape(frames, n)
     return table
+
+
+# ---- the status column of a live run's recording ----
+
+STATUS_COLUMN = "status"
+STATUS_OK = "ok"
+
+
+def frame_status(states: tuple[str, ...] | list[str]) -> str:
+    """The ``status`` cell of a recorded frame (docs/formats.md): ``ok`` when every sensor is fresh,
+    else ``degraded:`` and the platforms whose sensors are not, joined by ``+`` in platform order
+    (``degraded:P3+P7``; a comma would end the cell, the file has no quoted fields)."""
+    bad = [f"P{i}" for i, state in enumerate(states) if state != "ok"]
+    return "degraded:" + "+".join(bad) if bad else STATUS_OK
+
+
+def format_csv_rows_with_text(values: np.ndarray, texts: list[bytes], trim_first_column: bool = False) -> bytes:
+    """``format_csv_rows`` of ``values`` with one more, last cell per row: ``texts`` (no commas, no line ends)."""
+    if len(texts) != len(values):
+        raise ValueError(f"{len(values)} rows but {len(texts)} texts")
+    lines = format_csv_rows(values, trim_first_column).split(b"\n")
+    return b"".join(line + b"," + text + b"\n" for line, text in zip(lines, texts))
 
 
 def format_csv_rows(values: np.ndarray, trim_first_column: bool = False, decimals: int = 6) -> bytes:

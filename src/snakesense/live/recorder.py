@@ -1,4 +1,5 @@
-"""The run's recording: DIR/angles.csv and DIR/shape.csv written as the pipeline goes (docs/formats.md)."""
+"""The run's recording: DIR/angles.csv and DIR/shape.csv written as the pipeline goes (docs/formats.md),
+each with a last ``status`` column: ``ok`` or ``degraded:P3+P7`` (the platforms whose sensors were stale)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..io.csv import angles_header, format_csv_rows, shape_columns
+from ..io.csv import STATUS_COLUMN, angles_header, format_csv_rows_with_text, frame_status, shape_columns
 from ..model import Robot
 
 if TYPE_CHECKING:  # annotations only: the pipeline imports this module
@@ -25,8 +26,9 @@ class Recorder:
     unbuffered write per file: a run stopped in any way leaves files whose every row is
     complete (a kill loses at most the last flush period); ``close`` writes the rest and
     fsyncs. Frames with a missing sensor (never heard: no angles) are not recorded, stale
-    sensors are (their last angles, like ``snakesense convert``). The files must not
-    exist yet (FileExistsError).
+    sensors are (their last angles, like ``snakesense convert``), and the row's ``status``
+    names them (``io.csv.frame_status``). shape.csv has SHAPE.csv's columns (with the twist
+    of every joint). The files must not exist yet (FileExistsError).
     """
 
     def __init__(self, robot: Robot, directory: str | Path, flush_s: float = RECORD_FLUSH_S, rows: int = 256):
@@ -37,8 +39,11 @@ class Recorder:
         self.skipped_missing = 0    # frames not recorded: a sensor never heard
         n, b = robot.modules, robot.sensor_count
         self._angles = np.empty((rows, 1 + 3 * b))
-        self._shape = np.empty((rows, 1 + 2 * n + 6 * b))
-        self._poses = self._shape[:, 1 + 2 * n:].reshape(rows, b, 6)
+        self._shape = np.empty((rows, 1 + 2 * n + 6 * b + n))
+        self._poses = self._shape[:, 1 + 2 * n:1 + 2 * n + 6 * b].reshape(rows, b, 6)
+        self._twist = self._shape[:, 1 + 2 * n + 6 * b:]
+        self._status: list[bytes] = [b""] * rows
+        self._status_text: dict[tuple[str, ...], bytes] = {}  # sensor states -> status cell
         self._k = 0
         self._last_flush = time.monotonic()
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -49,6 +54,7 @@ class Recorder:
         self._files: list[Any] = []
         try:
             for p, header in zip(paths, (angles_header(robot), shape_columns(robot))):
+                header = header + [STATUS_COLUMN]
                 f = open(p, "xb", buffering=0)
                 self._files.append(f)
                 _write_all(f, (",".join(header) + "\n").encode())
@@ -71,6 +77,11 @@ class Recorder:
         s[1:1 + 2 * n] = shape.joint_deg.reshape(-1)
         self._poses[k, :, :3] = shape.xyz_mm
         self._poses[k, :, 3:] = shape.rpy_deg
+        self._twist[k] = shape.twist_deg
+        status = self._status_text.get(frame.state)
+        if status is None:
+            status = self._status_text[frame.state] = frame_status(frame.state).encode()
+        self._status[k] = status
         self._k = k + 1
         self.rows += 1
         if self._k == len(self._angles) or time.monotonic() - self._last_flush >= self.flush_s:
@@ -80,8 +91,9 @@ class Recorder:
         """Write the buffered rows (whole rows, one write per file)."""
         k = self._k
         if k and self._files:
-            _write_all(self._files[0], format_csv_rows(self._angles[:k], trim_first_column=True))
-            _write_all(self._files[1], format_csv_rows(self._shape[:k], trim_first_column=True))
+            status = self._status[:k]
+            _write_all(self._files[0], format_csv_rows_with_text(self._angles[:k], status, trim_first_column=True))
+            _write_all(self._files[1], format_csv_rows_with_text(self._shape[:k], status, trim_first_column=True))
         self._k = 0
         self._last_flush = time.monotonic()
 

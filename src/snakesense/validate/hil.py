@@ -122,11 +122,11 @@ def read_shape_csv(path: str | Path, robot: Robot, label: str, role: str) -> tup
     if joints and max(joints) != robot.modules:
         raise ValidationError(f"{path}:1: the {role} file has columns for {max(joints)} joints (j1..j{max(joints)}) "
                               f"but robot '{robot.name}' has {robot.modules} modules")
-    needed = shape_columns(robot)
+    needed = shape_columns(robot, twist=False)  # the twist columns (and a recording's status) are not compared
     missing = [name for name in needed if name not in index]
     if missing:
         raise ValidationError(f"{path}:1: missing column '{missing[0]}' (a SHAPE.csv for robot '{robot.name}' has "
-                              f"{len(needed)} columns, docs/formats.md)")
+                              f"these {len(needed)} columns and the twist, docs/formats.md)")
     usecols = [index[name] for name in needed]
     rows = [(k + 2, line) for k, line in enumerate(lines[1:]) if line.strip()]
     if not rows:
