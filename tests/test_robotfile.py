@@ -169,6 +169,56 @@ def test_tool_must_be_a_table(tmp_path):
     assert "key 'tool' must be a table" in error_of(tmp_path, GOOD + "tool = [0, 0, 40]\n")
 
 
+
+# ---- URDF-only keys: [geometry], joint_effort_nm, joint_velocity_deg_s ----
+
+def test_geometry_defaults_and_keys(tmp_path):
+    from snakesense import Geometry
+
+    plain = Robot.from_toml(write(tmp_path, GOOD))
+    assert plain.geometry == Geometry() and plain.geometry.platform_radius_mm == 20.0
+    assert (plain.joint_effort_nm, plain.joint_velocity_deg_s) == (2.0, 360.0)
+    robot = Robot.from_toml(write(tmp_path, GOOD + """\
+        joint_effort_nm = 4.5
+        joint_velocity_deg_s = 90
+        [geometry]
+        platform_radius_mm = 35
+        platform_thickness_mm = 6.5
+        link_radius_mm = 2
+        joint_block_mm = 15
+        g_radius_mm = 3
+        platform_mass_kg = 0.12
+        joint_mass_kg = 0.02
+        """))
+    assert robot.geometry == Geometry(35.0, 6.5, 2.0, 15.0, 3.0, 0.12, 0.02)
+    assert (robot.joint_effort_nm, robot.joint_velocity_deg_s) == (4.5, 90.0)
+    assert robot.forward(np.zeros((3, 2))).g_xyz_mm == pytest.approx(plain.forward(np.zeros((3, 2))).g_xyz_mm)
+
+
+@pytest.mark.parametrize("line, expect", [
+    ("platform_radius_mm = 0", "[geometry]: key 'platform_radius_mm' must be a number > 0 mm, got 0"),
+    ("joint_block_mm = -3", "[geometry]: key 'joint_block_mm' must be a number > 0 mm, got -3"),
+    ("platform_mass_kg = true", "[geometry]: key 'platform_mass_kg' must be a number > 0 kg, got a boolean True"),
+    ('link_radius_mm = "3"', "[geometry]: key 'link_radius_mm' must be a number > 0 mm, got a string '3'"),
+    ("joint_mass_kg = inf", "[geometry]: key 'joint_mass_kg' must be a number > 0 kg, got inf"),
+    ("platform_radius = 30", "[geometry]: unknown key 'platform_radius' (known: platform_radius_mm, "),
+])
+def test_bad_geometry_key_names_file_table_and_key(tmp_path, line, expect):
+    message = error_of(tmp_path, GOOD + f"[geometry]\n{line}\n")
+    assert expect in message, message
+    if "unknown" in expect:
+        assert message.endswith("did you mean 'platform_radius_mm'?")
+
+
+@pytest.mark.parametrize("text, expect", [
+    ("geometry = 3\n", "key 'geometry' must be a table [geometry], got int"),
+    ("joint_effort_nm = 0\n", "key 'joint_effort_nm' must be a number > 0 N m, got 0"),
+    ("joint_velocity_deg_s = -1\n", "key 'joint_velocity_deg_s' must be a number > 0 deg/s, got -1"),
+])
+def test_bad_urdf_limits_and_geometry_table(tmp_path, text, expect):
+    assert expect in error_of(tmp_path, GOOD + text)
+
+
 def test_bad_name(tmp_path):
     assert "key 'name' must be a non-empty string" in error_of(tmp_path, "name = 3\nmodules = 1\nd1_mm = 1\nd2_mm = 1\n")
 

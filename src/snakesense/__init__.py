@@ -13,8 +13,8 @@ formats: docs/formats.md.
 
 from ._version import __version__
 from .io.csv import CsvError
-from .model import JOINT_ORDERS, Robot, RobotFileError, Sensor, Shape, Tool
+from .model import JOINT_ORDERS, Geometry, Robot, RobotFileError, Sensor, Shape, Tool
 from .sources import Frame, FrameAssembler, Sample, Source, SourceError, frames, open_source
 
-__all__ = ["CsvError", "Frame", "FrameAssembler", "JOINT_ORDERS", "Robot", "RobotFileError", "Sample", "Sensor", "Shape",
-           "Source", "SourceError", "Tool", "__version__", "frames", "open_source"]
+__all__ = ["CsvError", "Frame", "FrameAssembler", "Geometry", "JOINT_ORDERS", "Robot", "RobotFileError", "Sample",
+           "Sensor", "Shape", "Source", "SourceError", "Tool", "__version__", "frames", "open_source"]

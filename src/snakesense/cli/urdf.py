@@ -15,7 +15,10 @@ def register(sub: Any) -> None:
     fmt = argparse.RawDescriptionHelpFormatter
     p = sub.add_parser("urdf", formatter_class=fmt, help="export the robot as URDF",
                        description="Write the robot as URDF (lengths in metres, angles in radians): links "
-                                   "p0..pN and g, revolute joints j<k>_y and j<k>_x in the joint order.",
+                                   "p0..pN and g, revolute joints j<k>_y and j<k>_x in the joint order, with "
+                                   "discs, U-joint blocks and rods as visual and collision geometry, inertias "
+                                   "and joint limits (sizes, masses and limits: the robot file's [geometry], "
+                                   "joint_limit_deg, joint_effort_nm, joint_velocity_deg_s; docs/formats.md).",
                        epilog=CONVENTIONS)
     p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
     p.add_argument("-o", "--output", metavar="robot.urdf", required=True, help="output file, - for stdout")

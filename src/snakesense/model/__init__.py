@@ -3,7 +3,7 @@
 Imports only the C extension (snakesense._core); every other package builds on this one.
 """
 
-from .parts import JOINT_ORDERS, RobotFileError, Sensor, Tool
+from .parts import JOINT_ORDERS, Geometry, RobotFileError, Sensor, Tool
 from .robot import Robot, Shape
 
-__all__ = ["JOINT_ORDERS", "Robot", "RobotFileError", "Sensor", "Shape", "Tool"]
+__all__ = ["Geometry", "JOINT_ORDERS", "Robot", "RobotFileError", "Sensor", "Shape", "Tool"]

@@ -14,7 +14,8 @@ import numpy as np
 
 from .. import _core
 from . import robotfile
-from .parts import JOINT_ORDERS, RobotFileError, Sensor, Tool
+from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, Geometry, RobotFileError, Sensor,
+                    Tool)
 from .urdf import urdf_from_robot
 
 
@@ -101,6 +102,9 @@ class Robot:
     name: str = "robot"
     joint_limit_deg: float = 90.0
     sensors: tuple[Sensor, ...] = ()  # default: sensor i is CAN node i on platform Pi, mounted square
+    joint_effort_nm: float = DEFAULT_JOINT_EFFORT_NM          # URDF only: <limit effort>
+    joint_velocity_deg_s: float = DEFAULT_JOINT_VELOCITY_DEG_S  # URDF only: <limit velocity>
+    geometry: Geometry = field(default_factory=Geometry)       # URDF only: visuals, collisions, inertias
     _kin: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -124,6 +128,13 @@ class Robot:
                 raise ValueError(f"tool.{key} must be 3 finite numbers, got {v}")
         if not (math.isfinite(self.joint_limit_deg) and 0 < self.joint_limit_deg <= 180):
             raise ValueError(f"joint_limit_deg must be in (0, 180], got {self.joint_limit_deg}")
+        for key in ("joint_effort_nm", "joint_velocity_deg_s"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{key} must be a finite number > 0, got {v!r}")
+            object.__setattr__(self, key, float(v))
+        if not isinstance(self.geometry, Geometry):
+            raise ValueError(f"geometry must be a snakesense.model.parts.Geometry, got {type(self.geometry).__name__}")
         object.__setattr__(self, "tool", tool)
         sensors = tuple(self.sensors) or tuple(Sensor(i, node=i) for i in range(self.modules + 1))
         platforms = sorted(s.platform for s in sensors)

@@ -6,6 +6,8 @@
     d2_mm = 25.0             # U-joint centre to upper platform, mm
     joint_order = "yx"       # optional: "yx" (R = Ry Rx, default) or "xy" (R = Rx Ry)
     joint_limit_deg = 90.0   # optional, in (0, 180]: joint limits in the URDF
+    joint_effort_nm = 2.0    # optional, > 0: URDF <limit effort>, N m
+    joint_velocity_deg_s = 360.0  # optional, > 0: URDF <limit velocity>, deg/s
     [tool]                   # optional: pose of G relative to Pn
     xyz_mm = [0, 0, 40]
     rpy_deg = [0, 0, 0]      # ZYX roll, pitch, yaw like the sensors
@@ -17,6 +19,9 @@
     port = "/dev/ttyUSB0"    # serial port of a WT901 on USB (serial: sources)
     can_id = 0x50            # 11-bit CAN id of a WitMotion CAN sensor (not 0x100..0x1FF)
     rpy_deg = [0, 0, 0]      # mounting rotation platform_from_sensor, ZYX like the sensors
+    [geometry]               # optional: the bodies as the URDF draws them (parts.Geometry)
+    platform_radius_mm = 20.0  # and platform_thickness_mm, link_radius_mm, joint_block_mm,
+                               # g_radius_mm, platform_mass_kg, joint_mass_kg (all > 0)
 
 Without [[sensors]], sensor i is CAN node i on platform Pi, mounted square. With it,
 every platform appears exactly once and node ids, ports and can_ids are unique.
@@ -33,9 +38,12 @@ from pathlib import Path
 from typing import Any
 
 from .. import _core
-from .parts import JOINT_ORDERS, RobotFileError, Sensor, Tool
+from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, Geometry, RobotFileError,
+                    Sensor, Tool)
 
-_TOP_KEYS = ("name", "modules", "d1_mm", "d2_mm", "joint_order", "joint_limit_deg", "tool", "module", "sensors")
+_TOP_KEYS = ("name", "modules", "d1_mm", "d2_mm", "joint_order", "joint_limit_deg", "joint_effort_nm",
+             "joint_velocity_deg_s", "tool", "module", "sensors", "geometry")
+_GEOMETRY_KEYS = tuple(Geometry.__dataclass_fields__)  # each ends with its unit: _mm or _kg
 _TOOL_KEYS = ("xyz_mm", "rpy_deg")
 _MODULE_KEYS = ("d1_mm", "d2_mm")
 _SENSOR_KEYS = ("platform", "node", "port", "can_id", "rpy_deg")
@@ -76,6 +84,13 @@ class _Checker:
         if not _is_number(v) or not math.isfinite(v) or v < 0:
             got = repr(v) if _is_number(v) else f"{_type_name(v)} {v!r}"
             raise self.error(where, f"key '{key}' must be a number >= 0 mm, got {got}")
+        return float(v)
+
+    def positive(self, table: dict, key: str, unit: str, where: str = "") -> float:
+        v = table[key]
+        if not _is_number(v) or not math.isfinite(v) or v <= 0:
+            got = repr(v) if _is_number(v) else f"{_type_name(v)} {v!r}"
+            raise self.error(where, f"key '{key}' must be a number > 0 {unit}, got {got}")
         return float(v)
 
     def integer(self, table: dict, key: str, lo: int, hi: int, where: str, meaning: str) -> int:
@@ -123,6 +138,17 @@ def robot_arguments(data: dict, source: str = "<dict>") -> dict[str, Any]:
     if not _is_number(joint_limit_deg) or not (math.isfinite(joint_limit_deg) and 0 < joint_limit_deg <= 180):
         raise c.error("", f"key 'joint_limit_deg' must be a number in (0, 180] degrees, got {joint_limit_deg!r}")
 
+    effort = c.positive(data, "joint_effort_nm", "N m") if "joint_effort_nm" in data else DEFAULT_JOINT_EFFORT_NM
+    velocity = (c.positive(data, "joint_velocity_deg_s", "deg/s") if "joint_velocity_deg_s" in data
+                else DEFAULT_JOINT_VELOCITY_DEG_S)
+
+    geometry_table = data.get("geometry", {})
+    if not isinstance(geometry_table, dict):
+        raise c.error("", f"key 'geometry' must be a table [geometry], got {_type_name(geometry_table)}")
+    c.unknown_keys(geometry_table, _GEOMETRY_KEYS, "[geometry]: ")
+    geometry = Geometry(**{key: c.positive(geometry_table, key, key.rsplit("_", 1)[1], "[geometry]: ")
+                           for key in geometry_table})
+
     tool_table = data.get("tool", {})
     if not isinstance(tool_table, dict):
         raise c.error("", f"key 'tool' must be a table [tool], got {_type_name(tool_table)}")
@@ -148,7 +174,8 @@ def robot_arguments(data: dict, source: str = "<dict>") -> dict[str, Any]:
     sensors = _sensors(c, data.get("sensors"), modules) if "sensors" in data else ()
 
     return dict(modules=modules, d1_mm=d1_mm, d2_mm=d2_mm, joint_order=joint_order, tool=tool, name=name,
-                joint_limit_deg=float(joint_limit_deg), sensors=sensors)
+                joint_limit_deg=float(joint_limit_deg), sensors=sensors, joint_effort_nm=effort,
+                joint_velocity_deg_s=velocity, geometry=geometry)
 
 
 def _sensors(c: _Checker, tables: Any, modules: int) -> tuple[Sensor, ...]:
