@@ -203,6 +203,7 @@ BAD_MOTION_CSV = "t_s,j1_x_deg,j1_y_deg,j2_x_deg,j2_y_deg,j3_x_deg,j3_y_deg\n0,0
     ("same output twice", ["--truth", "angles.csv"], "same file"),
     ("output in a missing directory", ["--truth", "nodir/truth.csv"], "no such directory"),
     ("output over the robot file", ["--truth", "robot.toml"], "overwrite an input"),
+    ("output of no known format", ["-o", "angles.txt"], "no output format for '.txt'"),
 ])
 def test_errors_exit_2_and_write_nothing(tmp_path, capsys, case, extra, message):
     (tmp_path / "robot.toml").write_text(ROBOT_TOML)
@@ -264,3 +265,68 @@ def test_angles_rows_are_what_convert_builds_from_the_same_samples(robot_file, r
     hc, c = read_csv(converted)
     assert ha == hc and a.shape == c.shape and len(a) > 390
     assert np.abs(a - c).max() < 2e-6  # the log keeps times to 1 us
+
+
+# ---- CAN logs: -o capture.blf (.log, .asc, .trc) ----
+
+CAN_LOG_SUFFIXES = (".blf", ".log", ".asc", ".trc")
+LOSSY_QUATERNION_PROFILE = "quaternion = true\ndropout_probability = 0.05\n"
+
+
+@pytest.mark.parametrize("suffix", CAN_LOG_SUFFIXES)
+def test_a_can_log_holds_every_sample_as_its_nodes_frame_at_its_arrival_time(robot_file, robot, tmp_path, suffix):
+    import can
+
+    from snakesense.sim.live import can_frame, can_routes
+
+    profile = tmp_path / "lossy.toml"
+    profile.write_text(LOSSY_QUATERNION_PROFILE)
+    log = tmp_path / f"capture{suffix}"
+    assert main(["simulate", str(robot_file), "--seconds", "2", "--seed", "3", "--profile", str(profile),
+                 "-o", str(log), "--quiet"]) == 0
+    sim = simulate(robot, seconds=2, seed=3, profile=profile)
+    routes = can_routes(robot)
+    expected = [(s.t_s, *can_frame(s, routes)) for s in sim.samples()]
+    got = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(log))]
+    assert sim.recording.dropped > 0 and len(expected) > 1500  # Euler and quaternion frames, some lost
+    assert [g[1:] for g in got] == [e[1:] for e in expected]
+    assert {hex(g[1] & ~0x3F) for g in got} == {"0x100", "0x140"}
+    # the simulation's clock (0 at the start), to the microsecond of the text formats
+    assert np.abs(np.array([g[0] for g in got]) - [e[0] for e in expected]).max() < 1.1e-6
+
+
+@pytest.mark.parametrize("suffix", CAN_LOG_SUFFIXES)
+def test_a_can_log_converts_to_the_angles_csv_of_the_same_simulation(robot_file, tmp_path, suffix):
+    """convert on -o capture.X gives -o angles.csv: same rows, same t_s (so --truth matches it). Euler
+    frames only: the assembler takes a quaternion when it comes, angles.csv the Euler angles."""
+    profile = tmp_path / "lossy.toml"
+    profile.write_text("dropout_probability = 0.05\n")
+    common = ["simulate", str(robot_file), "--seconds", "3", "--seed", "7", "--profile", str(profile), "--quiet"]
+    angles, log, truth = tmp_path / "angles.csv", tmp_path / f"capture{suffix}", tmp_path / "truth.csv"
+    assert main(common + ["-o", str(angles)]) == 0
+    assert main(common + ["-o", str(log), "--truth", str(truth)]) == 0
+    converted = tmp_path / "converted.csv"
+    assert main(["convert", str(log), "--robot", str(robot_file), "-o", str(converted), "--quiet"]) == 0
+    ha, a = read_csv(angles)
+    hc, c = read_csv(converted)
+    ht, t = read_csv(truth)
+    assert ha == hc and a.shape == c.shape and len(a) > 290
+    assert np.abs(a - c).max() < 1.1e-6
+    assert np.array_equal(np.round(c[:, 0], 6), np.round(t[:, 0], 6))
+
+
+@pytest.mark.parametrize("suffix", CAN_LOG_SUFFIXES)
+def test_the_same_seed_gives_the_same_can_log(robot_file, tmp_path, suffix):
+    paths = []
+    for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
+        path = tmp_path / name / f"capture{suffix}"  # same name: the .trc header names its file
+        path.parent.mkdir()
+        assert main(["simulate", str(robot_file), "--seconds", "1", "--seed", seed, "-o", str(path), "--quiet"]) == 0
+        paths.append(path)
+
+    def content(path):  # .asc: python-can writes the time of writing on the first line
+        data = path.read_bytes()
+        return data.split(b"\n", 1)[1] if suffix == ".asc" else data.replace(str(path).encode(), b"PATH")
+
+    a, b, c = (content(p) for p in paths)
+    assert a == b and a != c

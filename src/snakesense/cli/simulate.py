@@ -1,11 +1,13 @@
 """``snakesense simulate ROBOT.toml``: the simulated sensor network to files or live (snakesense.sim).
 
     snakesense simulate robot.toml --seconds 60 --motion arbitrary --seed 1 -o angles.csv --truth truth.csv
+    snakesense simulate robot.toml --seconds 20 -o capture.blf
     snakesense simulate robot.toml --seconds 30 --to can:udp_multicast:239.74.163.2
     snakesense simulate robot.toml --seconds 30 --to serial
 
-Outputs (any combination; at least one): ``-o angles.csv`` and ``--truth truth.csv`` (written to
-temporary names and renamed when complete; on any error neither appears), ``--to
+Outputs (any combination; at least one): ``-o FILE`` in the format of its suffix (ANGLES.csv, or a
+CAN log: snakesense.sim.simulate.OUTPUTS) and ``--truth truth.csv`` (written to temporary names and
+renamed when complete; on any error neither appears), ``--to
 can:INTERFACE:CHANNEL[@BITRATE]`` / ``--to serial``: every sample in real time, as snakesense CAN
 frames or as WT901 byte streams on pseudo-terminals (snakesense.sim.live), until the motion ends
 or Ctrl-C / SIGTERM; files are written first. Errors exit with status 2.
@@ -14,6 +16,7 @@ or Ctrl-C / SIGTERM; files are written first. Errors exit with status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -23,7 +26,7 @@ from ..io.atomic import atomic_output
 from ..model import Robot, RobotFileError
 from ..sim.live import CanTransmitter, PtyTransmitter, play
 from ..sim.motion import MOTION_KINDS
-from ..sim.simulate import DEFAULT_SECONDS, Simulation, simulate, write_angles, write_truth
+from ..sim.simulate import DEFAULT_SECONDS, OUTPUTS, Simulation, output_for, simulate, write_output, write_truth
 from ..sources.can import parse_can_uri
 from .common import describe_error, non_negative, non_negative_int, positive, stop_on_signals
 
@@ -33,6 +36,10 @@ and write what they measured and the ground truth, or send the samples live in r
 
   -o angles.csv      ANGLES.csv at --rate, rows as the frame assembler builds them (each row
                      holds every sensor's latest sample; docs/formats.md)
+  -o capture.blf     every sample as the CAN frame its node sends (the snakesense CAN protocol,
+                     docs/can.md), stamped with its arrival time: a python-can log by the suffix,
+                     .log (candump -L), .asc, .blf or .trc, to try replay:, convert and record
+                     without a bus
   --truth truth.csv  at the same t_s, the true joint angles and poses of P1..Pn and G in the
                      SHAPE.csv format, from the virtual robot (Pinocchio)
   --to DEST          every sample in real time on a CAN bus or on pseudo-terminals, until the
@@ -74,7 +81,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=non_negative_int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--still", type=non_negative, default=0.0, metavar="S",
                    help="hold the calibration pose (all platforms parallel to P0) for S seconds first")
-    p.add_argument("-o", "--output", metavar="angles.csv", help="the sensors' angles (replaced atomically)")
+    p.add_argument("-o", "--output", metavar="FILE", help="what the sensors sent, in the format of the suffix: "
+                   f"{', '.join(OUTPUTS)} (see above; replaced atomically)")
     p.add_argument("--truth", metavar="truth.csv", help="the true joint angles and poses (replaced atomically)")
     p.add_argument("--to", metavar="DEST", help="send live in real time: can:INTERFACE:CHANNEL[@BITRATE] or "
                    "serial (see below)")
@@ -93,6 +101,8 @@ def _check_outputs(args: argparse.Namespace) -> list[Path]:
     resolved = [p.resolve() for p in outputs]
     if len(resolved) == 2 and resolved[0] == resolved[1]:
         raise _Refused(f"-o and --truth are the same file: {args.output}")
+    if args.output:
+        output_for(args.output)  # a ValueError naming the suffixes there are
     for path, full in zip(outputs, resolved):
         if any(full == q.resolve() for q in inputs):
             raise _Refused(f"{path}: the output would overwrite an input")
@@ -154,22 +164,21 @@ def _run(args: argparse.Namespace) -> int:
 
 def _write_files(sim: Simulation, args: argparse.Namespace, motion: str, seconds: float, say: Any) -> None:
     robot, rec = sim.robot, sim.recording
-    t_s, euler = sim.angles_table(args.rate)
-    shape = sim.truth(t_s) if args.truth else None
-    if args.output and args.truth:  # both renamed into place only when both are complete
-        with atomic_output(args.output) as fa, atomic_output(args.truth) as ft:
-            write_angles(args.output, robot, t_s, euler, out=fa)
-            write_truth(args.truth, robot, t_s, shape, out=ft)
-    elif args.output:
-        write_angles(args.output, robot, t_s, euler)
-    else:
-        write_truth(args.truth, robot, t_s, shape)
-    wrote = " and ".join(f"{what} to {path}" for what, path in (("angles", args.output), ("truth", args.truth))
-                         if path)
+    wrote = []
+    if args.truth:
+        t_s, _ = sim.angles_table(args.rate)
+        truth = sim.truth(t_s)
+    with contextlib.ExitStack() as files:  # all renamed into place only when all are complete
+        if args.output:
+            what = write_output(args.output, sim, args.rate, out=files.enter_context(atomic_output(args.output)))
+            wrote.append(f"{what} to {args.output}")
+        if args.truth:
+            write_truth(args.truth, robot, t_s, truth, out=files.enter_context(atomic_output(args.truth)))
+            wrote.append(f"the truth ({len(t_s)} rows at {args.rate:g} Hz) to {args.truth}")
     say(f"simulated {robot.sensor_count} sensors of '{robot.name}' ({sim.profile.name} profile, "
         f"{sim.profile.rate_hz:g} Hz) over {sim.duration_s:g} s of {motion} motion, seed {args.seed}: "
         f"{len(rec) * robot.sensor_count - rec.dropped} samples ({rec.dropped} dropped) in {seconds:.2f} s; "
-        f"wrote {len(t_s)} rows at {args.rate:g} Hz: {wrote}")
+        f"wrote {' and '.join(wrote)}")
 
 
 def _open_destination(destination: str, robot: Robot) -> Any:

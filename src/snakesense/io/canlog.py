@@ -1,11 +1,12 @@
 """CAN logs: the python-can log files snakesense reads and writes (.log candump -L, .asc,
-.blf, .trc), read robustly (garbage and truncation are counted, not fatal)."""
+.blf, .trc), read robustly (garbage and truncation are counted, not fatal), and written from
+frames (``write_can_log``) through python-can's writers."""
 
 from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, BinaryIO, Iterable, Iterator
 
 CAN_LOG_SUFFIXES = (".log", ".asc", ".blf", ".trc")
 
@@ -61,3 +62,63 @@ def can_log_messages(path: Path, counting: CountingReader, counters: dict[str, i
                 # candump lines are independent: go on with the next line on the same file
     finally:
         file.close()
+
+
+class _KeepOpen(io.RawIOBase):
+    """Writes through to ``out``; closing it leaves ``out`` open (python-can's writers close their
+    file on stop, and ``out`` belongs to the caller, e.g. an atomic output still to be renamed)."""
+
+    def __init__(self, out: BinaryIO, name: str):
+        self._out = out
+        self.name = name  # the .trc header names its file
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data: Any) -> int:
+        self._out.write(data)
+        return len(data)
+
+    def seekable(self) -> bool:
+        return self._out.seekable()
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        return self._out.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._out.tell()
+
+
+def write_can_log(out: BinaryIO, suffix: str, frames: Iterable[tuple[float, int, bytes]], *, start_s: float = 0.0,
+                  name: str = "", channel: str = "can0") -> int:
+    """Write ``frames`` (t_s, 11-bit id, data), in time order, to the open binary file ``out`` as a
+    python-can log of the format of ``suffix`` (.log, .asc, .blf, .trc); returns the frame count.
+
+    A reader gets the times back as given: .log and .trc hold them whole, and the formats that
+    count time from the start of the measurement have it at ``start_s`` rather than at the first
+    frame (.blf: the writer's start timestamp; .asc: its trigger block, begun at ``start_s``).
+    ``name``: the file's name (the .trc header shows it). ``out`` is left open.
+    """
+    import can
+
+    suffix = suffix.lower()
+    if suffix not in CAN_LOG_SUFFIXES:
+        raise ValueError(f"{suffix!r} is not a CAN log ({', '.join(CAN_LOG_SUFFIXES)})")
+    raw = _KeepOpen(out, name)
+    if suffix == ".blf":
+        writer: Any = can.BLFWriter(raw)
+        writer.start_timestamp = start_s  # else the first frame's time, cut to the millisecond
+    else:
+        text = io.TextIOWrapper(io.BufferedWriter(raw, 1 << 16), encoding="ascii", newline="\n")
+        writer = {".log": can.CanutilsLogWriter, ".asc": can.ASCWriter, ".trc": can.TRCWriter}[suffix](text)
+        if suffix == ".asc":
+            writer.log_event("Start of measurement", start_s)  # the trigger block's time base
+    count = 0
+    try:
+        for t_s, can_id, data in frames:
+            writer.on_message_received(can.Message(timestamp=t_s, arbitration_id=can_id, data=data,
+                                                   is_extended_id=False, channel=channel))
+            count += 1
+    finally:
+        writer.stop()
+    return count

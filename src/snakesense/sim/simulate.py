@@ -12,10 +12,18 @@ simulated in stretches of a minute that continue one sample stream.
   samples in arrival order (SimulatedRecording.to_angles_table: ticks t0 + k / rate from the
   first arrival t0, each row holding every sensor's latest sample arrived by then, from the
   first tick at which every sensor has been heard).
+- a CAN log (``write_can_log``; .log candump -L, .asc, .blf, .trc): every sample as the frame a
+  snakesense node (or a WitMotion CAN sensor of the robot file) sends for it, in the snakesense
+  CAN protocol (docs/can.md), stamped with its simulated arrival time; python-can's writers
+  (snakesense.io.canlog). What ``record`` writes from a bus, so that replay, convert and
+  record can be tried without one.
 - the truth (``Simulation.truth``, ``write_truth``): at the same t_s, the true joint angles and the
   poses of P1..Pn and G in the SHAPE.csv format, from the virtual robot (Pinocchio,
   VirtualRobot.forward). A row's angles are the latest samples, taken up to a sensor period
   plus the latency before its t_s; the truth is the robot at t_s itself.
+
+``OUTPUTS`` maps the suffix of the sensors' output (``-o``) to its writer: a new format is a
+writer ``(sim, out, rate_hz) -> what it wrote`` and one line there.
 """
 
 from __future__ import annotations
@@ -24,13 +32,15 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, Callable
 
 import numpy as np
 
 from ..io.atomic import atomic_output
+from ..io import canlog
 from ..io.csv import ShapeWriter, angles_header, format_csv_rows
 from ..model import Robot
+from .live import can_frame, can_routes
 from .motion import motion_function
 from .sensors import SensorNetwork
 
@@ -133,6 +143,79 @@ def write_angles(path: str | Path, robot: Robot, t_s: np.ndarray, euler_deg: np.
             write(f)
 
 
+def can_log_frames(sim: Simulation) -> Any:
+    """(t_s, CAN id, 8 data bytes) of every sample in arrival order: the frame its node (or WitMotion
+    CAN sensor) sends, stamped with the arrival time (sim.live.can_frame; samples without a frame,
+    a quaternion of a WitMotion sensor, are left out)."""
+    routes = can_routes(sim.robot)
+    for sample in sim.samples():
+        frame = can_frame(sample, routes)
+        if frame is not None:
+            yield (sample.t_s, *frame)
+
+
+def write_can_log(path: str | Path, sim: Simulation, out: BinaryIO | None = None) -> int:
+    """The samples as a python-can log of the format of ``path``'s suffix (.log, .asc, .blf, .trc), to
+    ``out`` or to ``path`` (atomically); the times are the simulation's clock (0 at the start),
+    which the log keeps (snakesense.io.canlog.write_can_log). Returns the number of frames."""
+    def write(f: BinaryIO) -> int:
+        return canlog.write_can_log(f, Path(path).suffix, can_log_frames(sim), name=str(Path(path).resolve()))
+
+    if out is not None:
+        return write(out)
+    with atomic_output(path) as f:
+        return write(f)
+
+
+# ---- the outputs of the sensors, by suffix ----
+
+@dataclass(frozen=True)
+class Output:
+    """A format of the sensors' output: what it is, and ``write(sim, path, out, rate_hz)``, which
+    writes it to the open binary file ``out`` and says what it wrote ("6000 rows at 100 Hz")."""
+
+    what: str
+    write: Callable[[Simulation, Path, BinaryIO, float], str]
+
+
+def _angles_output(sim: Simulation, path: Path, out: BinaryIO, rate_hz: float) -> str:
+    t_s, euler = sim.angles_table(rate_hz)
+    write_angles(path, sim.robot, t_s, euler, out=out)
+    return f"{len(t_s)} rows at {rate_hz:g} Hz"
+
+
+def _can_log_output(sim: Simulation, path: Path, out: BinaryIO, rate_hz: float) -> str:
+    return f"{write_can_log(path, sim, out=out)} CAN frames"
+
+
+OUTPUTS: dict[str, Output] = {
+    ".csv": Output("ANGLES.csv: the sensors' angles at the rate asked, rows as the frame assembler builds them",
+                   _angles_output),
+    **{suffix: Output(f"a python-can log ({kind}) of every sample as a snakesense CAN frame", _can_log_output)
+       for suffix, kind in zip(canlog.CAN_LOG_SUFFIXES, ("candump -L", "Vector ASCII", "Vector BLF", "PEAK TRC"))},
+}
+
+
+def output_for(path: str | Path) -> Output:
+    """The Output of ``path``'s suffix; ValueError naming the suffixes there are."""
+    suffix = Path(path).suffix.lower()
+    output = OUTPUTS.get(suffix)
+    if output is None:
+        raise ValueError(f"{path}: no output format for {suffix or 'a name without a suffix'!r}; the suffix chooses "
+                         f"one of {', '.join(OUTPUTS)}")
+    return output
+
+
+def write_output(path: str | Path, sim: Simulation, rate_hz: float = 100.0, out: BinaryIO | None = None) -> str:
+    """The sensors' output in the format of ``path``'s suffix (``OUTPUTS``) to ``out`` or to ``path``
+    (atomically); says what it wrote."""
+    output = output_for(path)
+    if out is not None:
+        return output.write(sim, Path(path), out, rate_hz)
+    with atomic_output(path) as f:
+        return output.write(sim, Path(path), f, rate_hz)
+
+
 def write_truth(path: str | Path, robot: Robot, t_s: np.ndarray, shape: Any, out: Any = None) -> None:
     """The truth in the SHAPE.csv format (snakesense.io.csv.ShapeWriter) to ``out`` or to ``path`` (atomically)."""
     def write(f: Any) -> None:
@@ -147,4 +230,5 @@ def write_truth(path: str | Path, robot: Robot, t_s: np.ndarray, shape: Any, out
             write(f)
 
 
-__all__ = ["CHUNK_S", "DEFAULT_SECONDS", "MOTION_RATE_HZ", "Simulation", "simulate", "write_angles", "write_truth"]
+__all__ = ["CHUNK_S", "DEFAULT_SECONDS", "MOTION_RATE_HZ", "OUTPUTS", "Output", "Simulation", "can_log_frames",
+           "output_for", "simulate", "write_angles", "write_can_log", "write_output", "write_truth"]
