@@ -433,6 +433,22 @@ def test_help_explains_units_and_points_to_the_docs(capsys):
         assert "docs/conventions.md" in text and "docs/formats.md" in text and "mm" in text
 
 
+@pytest.mark.parametrize("command", ["run", "sensors", "record"])
+def test_the_source_help_names_every_registered_source(command, capsys):
+    """--source of every command that takes one lists each scheme of sources.SOURCES (sim included)."""
+    from snakesense.cli import build_parser
+    from snakesense.sources import SOURCES
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
+    source = next(a for a in sub._actions if a.dest == "source")
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    for scheme in SOURCES:
+        assert f"{scheme}:" in source.help or f"{scheme}[:" in source.help, (scheme, source.help)
+        assert f"\n  {scheme}" in text, (scheme, text)  # its line in the sources table
+
+
 def test_version(capsys):
     import snakesense
 

@@ -30,7 +30,12 @@ sources (--source):
                                    where the program sets the bit rate)
   serial:PORT[,PORT...]            one WT901 per serial port, e.g. serial:/dev/ttyUSB0,/dev/ttyUSB1
   replay:FILE                      a recording: .log .asc .blf .trc (python-can), .wt901, .csv
-The snakesense CAN protocol, WitMotion CAN sensors and bus load: docs/can.md."""
+  sim[:MOTION]                     the robot's simulated WT901 network (needs the robot); MOTION:
+                                   random (default), sweep, arbitrary, still or csv:FILE
+The snakesense CAN protocol, WitMotion CAN sensors and bus load: docs/can.md; the simulator:
+docs/simulation.md."""
+
+SOURCE_HELP = "can:..., serial:..., replay:FILE or sim[:MOTION] (see above)"  # the --source option's own help
 
 
 def _number(text: str) -> float:

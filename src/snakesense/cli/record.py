@@ -8,7 +8,7 @@ from typing import Any
 
 from ..model import Robot
 from ..sources.capture import record
-from .common import CONVENTIONS, SOURCES_HELP, positive, stop_on_signals
+from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, positive, stop_on_signals
 
 
 def register(sub: Any) -> None:
@@ -20,7 +20,7 @@ def register(sub: Any) -> None:
                                    "--seconds. The file is closed properly on every stop: complete and "
                                    "readable.\n\n" + SOURCES_HELP,
                        epilog=CONVENTIONS)
-    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:LOG (see above)")
+    p.add_argument("--source", required=True, metavar="SRC", help=SOURCE_HELP)
     p.add_argument("-o", "--output", required=True, metavar="capture.log", help="the recording (not replaced "
                    "unless --overwrite)")
     p.add_argument("--seconds", type=positive, metavar="N", help="stop after N seconds")

@@ -16,7 +16,7 @@ from ..live.session import DEFAULT_HOST, DEFAULT_PORT
 from ..model import Robot
 from ..model.calibration import load_calibration
 from ..sources import DEFAULT_MAX_AGE_MS, Source
-from .common import CONVENTIONS, SOURCES_HELP, port, positive, stop_on_signals
+from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, port, positive, stop_on_signals
 
 STATUS_TTY_S = 0.25    # the status line is redrawn this often on a terminal
 STATUS_PLAIN_S = 5.0   # and printed this often otherwise
@@ -216,6 +216,6 @@ def register(subparsers: Any) -> None:
                     "a server the run ends with a replay; with one the last frame stays on show.\n\n"
                     + SOURCES_HELP, epilog=CONVENTIONS)
     p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
-    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:FILE (see above)")
+    p.add_argument("--source", required=True, metavar="SRC", help=SOURCE_HELP)
     add_live_options(p, demo=False)
     p.set_defaults(func=run)

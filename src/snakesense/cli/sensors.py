@@ -11,7 +11,7 @@ from typing import Any, TextIO
 from ..model import Robot
 from ..sources import STATUS_NAMES, Frame, FrameAssembler, Source, any_robot, frames, open_source, sensor_label
 from ..sources.assembler import DEFAULT_MAX_AGE_MS
-from .common import CONVENTIONS, SOURCES_HELP, add_frame_arguments, positive
+from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, add_frame_arguments, positive
 
 
 def register(sub: Any) -> None:
@@ -24,7 +24,7 @@ def register(sub: Any) -> None:
                                    "--robot, sensor i is CAN node i and only sensors heard are shown.\n\n"
                                    + SOURCES_HELP,
                        epilog=CONVENTIONS)
-    p.add_argument("--source", required=True, metavar="SRC", help="can:..., serial:... or replay:FILE (see above)")
+    p.add_argument("--source", required=True, metavar="SRC", help=SOURCE_HELP)
     p.add_argument("--robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
     p.add_argument("--seconds", type=positive, metavar="N", help="stop after N seconds")
     add_frame_arguments(p)
