@@ -310,7 +310,8 @@ def test_convert_names_a_sensor_never_heard_and_leaves_no_output(capture, tmp_pa
 @pytest.mark.parametrize("argv, message", [
     (["convert", "x.csv", "--robot", "R", "-o", "o.csv"], "convert takes a CAN log"),
     (["convert", "x.log", "--robot", "R", "-o", "o.csv", "--rate", "0"], "must be a positive number"),
-    (["record", "--source", "sim", "-o", "x.log"], "record takes a can:, serial: or replay: source"),
+    (["record", "--source", "sim", "-o", "x.log"], "a simulated source needs a robot description"),
+    (["record", "--source", "udp:x", "-o", "x.log"], "unknown source"),
     (["record", "--source", "can:virtual:x", "-o", "x.txt"], "a CAN recording is a python-can log"),
     (["record", "--source", "serial:/dev/null", "-o", "x.log"], "name it *.wt901"),
     (["record", "--source", "replay:in.csv", "-o", "x.log"], "record takes a CAN log replay"),

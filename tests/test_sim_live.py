@@ -278,3 +278,47 @@ def test_simulate_to_udp_multicast_reaches_another_process(robot_file):
             proc.wait(WAIT_S)
     sim = simulate(robot, seconds=seconds, seed=seed)
     assert received_per_platform(samples) == expected_per_platform(sim.recording)
+
+
+# ---- record --source sim: the simulated network's CAN frames to a log (SimBus) ----
+
+def test_record_of_a_fast_sim_source_holds_the_frames_simulate_writes(robot_file, robot, tmp_path):
+    """`record --source sim:MOTION --fast` records what `simulate -o capture.log` writes: the same frames
+    at the same times (the source simulates in chunks; cut anywhere, the samples are the same)."""
+    import can
+
+    recorded, written = tmp_path / "recorded.log", tmp_path / "written.log"
+    assert main(["record", "--source", "sim:arbitrary", "--robot", str(robot_file), "--seconds", "1.5", "--fast",
+                 "-o", str(recorded), "--quiet"]) == 0
+    assert main(["simulate", str(robot_file), "--motion", "arbitrary", "--seconds", "1.5", "-o", str(written),
+                 "--quiet"]) == 0
+    frames = [[(m.timestamp, m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(p))]
+              for p in (recorded, written)]
+    assert len(frames[0]) > 700 and frames[0] == frames[1]
+
+
+def test_record_of_a_real_time_sim_source_stamps_frames_like_a_bus_and_converts(robot_file, robot, tmp_path, capsys):
+    import can
+
+    log, angles = tmp_path / "capture.blf", tmp_path / "angles.csv"
+    before = time.time()
+    assert main(["record", "--source", "sim", "--robot", str(robot_file), "--seconds", "1", "-o", str(log)]) == 0
+    after = time.time()
+    assert "recording sim to" in capsys.readouterr().err
+    messages = list(can.LogReader(str(log)))
+    stamps = np.array([m.timestamp for m in messages])
+    assert 300 < len(messages) <= 520  # 5 sensors at 100 Hz for about a second
+    assert before <= stamps[0] and stamps[-1] <= after and np.all(np.diff(stamps) >= 0)  # wall clock, in order
+    assert {m.arbitration_id for m in messages} == {0x100 + node for node in range(robot.sensor_count)}
+    assert main(["convert", str(log), "--robot", str(robot_file), "-o", str(angles), "--quiet"]) == 0
+    assert len(angles.read_text().splitlines()) > 50
+
+
+def test_record_of_a_sim_source_needs_the_robot_and_a_can_log(robot_file, tmp_path, capsys):
+    assert main(["record", "--source", "sim", "--seconds", "1", "-o", str(tmp_path / "x.log")]) == 2
+    assert "needs a robot description (--robot ROBOT.toml)" in capsys.readouterr().err
+    assert main(["record", "--source", "sim", "--robot", str(robot_file), "-o", str(tmp_path / "x.wt901")]) == 2
+    assert "a CAN recording is a python-can log" in capsys.readouterr().err
+    assert main(["record", "--source", "sim:wiggle", "--robot", str(robot_file), "-o", str(tmp_path / "x.log")]) == 2
+    assert "unknown motion 'wiggle'" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["robot.toml"]

@@ -25,6 +25,9 @@ others saturate), so a receiver decodes exactly the simulated quantised values.
   0x59 quaternion, 0x52 rate, 0x51 acceleration packets. Symbolic links ``p0`` .. ``pN``
   (sensor of platform Pi) in a temporary directory name the slave sides.
 
+- ``sim_bus``: the other way round, a ``sim:`` source's samples as the CAN frames a bus would
+  deliver (a python-can-like ``recv(timeout)``), which is how ``record --source sim`` records them.
+
 ``play`` paces the samples on ``time.monotonic()``: sample time ``t_s`` goes out at
 ``start + (t_s - t_start_s)``; when it falls behind (a slow machine) it sends the late
 samples at once rather than skipping them.
@@ -32,6 +35,7 @@ samples at once rather than skipping them.
 
 from __future__ import annotations
 
+import collections
 import itertools
 import math
 import os
@@ -46,7 +50,8 @@ from typing import Any, Iterable, Protocol, Sequence
 
 from .. import _core
 from ..model import Robot
-from ..sources.base import DEG_PER_LSB, DPS_PER_LSB, G_PER_LSB, QUATERNION_PER_LSB, Sample
+from ..sources import open_source
+from ..sources.base import DEG_PER_LSB, DPS_PER_LSB, G_PER_LSB, QUATERNION_PER_LSB, Sample, Source
 from ..sources.can import open_can_bus
 
 # kind -> (units per LSB, WT901 packet type, number of words)
@@ -280,6 +285,52 @@ class PtyTransmitter:
         self.close()
 
 
+class SimBus:
+    """The CAN frames of a simulated network's samples, received like a bus's (python-can's
+    ``recv(timeout)`` -> ``can.Message`` or None, ``shutdown()``), for ``sources.capture.record``.
+
+    Each sample of ``source`` becomes the frame its node (or WitMotion CAN sensor) sends for it
+    (``can_frame``; samples without one are counted in ``unsendable``), stamped as a bus stamps
+    what it receives: the wall clock (time.time()) at its arrival, or, from a fast source, its
+    arrival on the simulation's clock (0 at the start, as ``simulate -o capture.blf`` writes).
+    ``ended`` once the source has ended and every frame was received.
+    """
+
+    def __init__(self, source: Source, robot: Robot):
+        import can
+
+        self._message = can.Message
+        self.source = source
+        self.routes = can_routes(robot)
+        self.unsendable = 0
+        self._offset_s = time.time() - time.monotonic() if getattr(source, "realtime", True) else 0.0
+        self._pending: collections.deque[Any] = collections.deque()
+
+    @property
+    def ended(self) -> bool:
+        return self.source.ended and not self._pending
+
+    def recv(self, timeout: float | None = None) -> Any:
+        if not self._pending and not self.source.ended:
+            for sample in self.source.read(0.1 if timeout is None else timeout):
+                frame = can_frame(sample, self.routes)
+                if frame is None:
+                    self.unsendable += 1
+                    continue
+                self._pending.append(self._message(timestamp=sample.t_s + self._offset_s, arbitration_id=frame[0],
+                                                   data=frame[1], is_extended_id=False, channel="can0"))
+        return self._pending.popleft() if self._pending else None
+
+    def shutdown(self) -> None:
+        self.source.close()
+
+
+def sim_bus(uri: str, robot: Robot | None, *, fast: bool = False, seconds: float | None = None, **opts: Any) -> SimBus:
+    """A SimBus over ``open_source(uri, robot, fast=fast, seconds=seconds, **opts)`` (a sim: URI;
+    the source's own errors, e.g. without a robot, are SourceErrors)."""
+    return SimBus(open_source(uri, robot, fast=fast, seconds=seconds, **opts), robot)  # type: ignore[arg-type]
+
+
 @dataclass
 class PlayStats:
     samples: int = 0
@@ -330,5 +381,5 @@ def play(samples: Iterable[Sample], transmitter: Transmitter, *, stop: threading
     return stats
 
 
-__all__ = ["CanTransmitter", "PlayStats", "PtyTransmitter", "TransmitStats", "Transmitter", "can_frame", "can_routes",
-           "play", "raw_words"]
+__all__ = ["CanTransmitter", "PlayStats", "PtyTransmitter", "SimBus", "TransmitStats", "Transmitter", "can_frame",
+           "can_routes", "play", "raw_words", "sim_bus"]

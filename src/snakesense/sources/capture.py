@@ -3,7 +3,8 @@
 
 record:  a CAN source's raw frames -> a python-can log (.log candump -L, .asc, .blf, .trc;
          the writer is chosen by the suffix); a serial source's bytes -> a WT901 capture
-         (.wt901). Stopped by SIGINT (Ctrl-C) or SIGTERM, or after ``seconds``: the writer
+         (.wt901); any bus-like object's frames (``open_bus``: the simulated network's,
+         snakesense.sim.live.sim_bus) -> a python-can log. Stopped by SIGINT (Ctrl-C) or SIGTERM, or after ``seconds``: the writer
          is closed properly, so the file is complete and readable.
 convert: a CAN log or WT901 capture -> ANGLES.csv (docs/formats.md), one row per frame of
          the FrameAssembler at ``rate_hz``, written atomically.
@@ -51,13 +52,16 @@ class RecordStats:
 
 def record(source: str, output: str | Path, *, seconds: float | None = None, robot: Robot | None = None,
            fast: bool = False, overwrite: bool = False, started: Callable[[], None] | None = None,
-           stop: threading.Event | None = None) -> RecordStats:
+           stop: threading.Event | None = None, open_bus: Callable[[], Any] | None = None) -> RecordStats:
     """Record ``source`` to ``output`` until ``stop`` is set (the command line sets it on
     SIGINT/SIGTERM), ``seconds`` or the end of a replay.
 
     can:... and replay:LOG write the raw frames with python-can's Logger (by the output's
-    suffix); serial:... writes a WT901 capture (.wt901). ``started`` is called once the
-    source is open and recording has begun.
+    suffix); serial:... writes a WT901 capture (.wt901). ``open_bus``, when given, opens what
+    the frames come from instead of ``source``: an object with python-can's ``recv(timeout)``
+    and ``shutdown()`` and an ``ended`` flag, opened once the output has been checked (how a
+    ``sim:`` source is recorded: snakesense.sim.live.sim_bus; sources cannot import sim).
+    ``started`` is called once the source is open and recording has begun.
     """
     import can
 
@@ -77,7 +81,10 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
     if suffix not in CAN_LOG_SUFFIXES:
         raise ValueError(f"{output}: a CAN recording is a python-can log: {', '.join(CAN_LOG_SUFFIXES)}")
     stats = RecordStats()
-    if scheme == "replay":
+    if open_bus is not None:
+        bus = open_bus()
+        receive, close, ended = bus.recv, bus.shutdown, lambda: bus.ended
+    elif scheme == "replay":
         path = _strip_replay(source)
         if path.suffix.lower() not in CAN_LOG_SUFFIXES:
             raise ValueError(f"{source}: record takes a CAN log replay ({', '.join(CAN_LOG_SUFFIXES)})")
@@ -94,7 +101,7 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
         receive, close, ended = bus.recv, bus.shutdown, lambda: False
     else:
         open_source(source, robot or any_robot()).close()  # the source's own error ("sim", unknown, ...)
-        raise SourceError(f"{source!r}: record takes a can:, serial: or replay: source")
+        raise SourceError(f"{source!r}: record takes a can:, serial: or replay: source (or open_bus)")
     start = time.monotonic()
     deadline = math.inf if seconds is None else start + seconds
     try:
@@ -113,7 +120,8 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
             if msg is not None:
                 logger.on_message_received(_writable(msg, suffix))
                 stats.frames += 1
-        for _ in range(100_000 if scheme == "can" else 0):  # what the bus had received at the stop
+        live = scheme == "can" or (open_bus is not None and not fast)
+        for _ in range(100_000 if live else 0):  # what the bus had received at the stop
             msg = receive(timeout=0.0)
             if msg is None:
                 break
