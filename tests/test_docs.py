@@ -6,8 +6,9 @@ Which blocks
   .venv/bin/python. A block of commands that must not run is preceded by the line
   ``<!-- docs-test: skip: REASON -->``: few, each with its reason. Other tags do not run:
   ``text`` for transcripts (``$ `` prompts) and synopses (PLACEHOLDERS), ``toml``, ``json``, ``c``...
-- A command anywhere else (an indented block, an untagged fence, a ``text`` block that is neither
-  a transcript nor a synopsis) is an error: it would drift unseen.
+- A command anywhere else (an indented block, an untagged fence or one of another shell-like tag
+  such as ``console``, a ``text`` block that is neither a transcript nor a synopsis) is an
+  error: it would drift unseen.
 
 How they run
 - From the root of a fresh copy of the tracked files, one copy per Markdown file: its blocks run
@@ -61,6 +62,8 @@ COMMAND = re.compile(
     r"^\s*(\$\s|(\./)?\.venv/bin/|snakesense\s|make\b|cmake\s|ctest\s|npm\s|npx\s|node\s|cd\s|python3?\s|"
     r"[A-Z][A-Z0-9_]*=\S*\s|(\./)?(examples|bench|testdata|tools|core|firmware|web)/\S+\.(sh|py|mjs)\b|"
     r"from\s+[\w.]+\s+import\s|import\s+\w)")
+DATA_LANGUAGES = {"toml", "json", "yaml", "ini", "csv", "c", "cpp", "typescript", "ts", "javascript", "js", "html",
+                  "css", "cmake"}  # blocks of these hold no commands (``node = 0`` is TOML)
 PLACEHOLDER = re.compile(r"\b[A-Z][A-Z0-9_]{2,}\b")
 
 HARDWARE_CAN = re.compile(r"\bcan:(?!virtual:)[A-Za-z][A-Za-z0-9_]*:[^\s,'\"()]+")
@@ -127,8 +130,9 @@ def read_blocks(text: str, doc: str) -> tuple[list[Block], list[str]]:
                 block.skip = skip[1] or "(no reason)"
                 skip = None
             commands = [b for b in body if COMMAND.match(b)]
-            if commands and (language == "" or (language == "text" and not _transcript_or_synopsis(body))):
-                problems.append(f"{doc}:{i + 1}: commands in a{' text' if language else 'n untagged'} block "
+            if commands and not block.runs and block.skip is None and tag not in DATA_LANGUAGES and not (
+                    language == "text" and _transcript_or_synopsis(body)):
+                problems.append(f"{doc}:{i + 1}: commands in a{f' {tag}' if tag else 'n untagged'} block "
                                 f"({commands[0].strip()!r}): tag it sh, or mark why it does not run")
             blocks.append(block)
             i = j + 1
@@ -568,6 +572,10 @@ modules = 4
 snakesense urdf examples/python-n4.toml -o x.urdf
 ```
 
+```console
+.venv/bin/snakesense urdf examples/python-n4.toml -o x.urdf
+```
+
 ```text
 .venv/bin/snakesense urdf examples/python-n4.toml -o x.urdf
 ```
@@ -583,11 +591,11 @@ Some words.
     blocks, problems = read_blocks(text, "X.md")
     assert [(b.line, b.language, b.runs) for b in blocks] == [
         (3, "shell", True), (8, "python", False), (12, "text", False), (17, "text", False), (21, "toml", False),
-        (27, "", False), (31, "text", False), (36, "shell", False)]
+        (27, "", False), (31, "console", False), (35, "text", False), (40, "shell", False)]
     assert blocks[0].text == "make demo\n" and blocks[1].skip == "needs the robot on the bench"
-    assert [p.split(":")[1] for p in problems] == ["25", "27", "31", "35", "40"], problems
-    assert "indented" in problems[0] and "untagged" in problems[1] and "text block" in problems[2]
-    assert "needs its reason" in problems[3] and "belongs right before" in problems[4]
+    assert [p.split(":")[1] for p in problems] == ["25", "27", "31", "35", "39", "44"], problems
+    assert "indented" in problems[0] and "untagged" in problems[1] and "console block" in problems[2]
+    assert "text block" in problems[3] and "needs its reason" in problems[4] and "belongs right before" in problems[5]
 
 
 def test_the_swap_rule(bus_log):
