@@ -45,8 +45,8 @@ and write what they measured and the ground truth, or send the samples live in r
   --to DEST          every sample in real time on a CAN bus or on pseudo-terminals, until the
                      motion ends or Ctrl-C (files are written first)
 
-The same --seed gives the same output, byte for byte. Errors exit with status 2 and write
-no file."""
+The same --seed gives the same output, byte for byte (a .asc log but for the date python-can
+writes on its first line). Errors exit with status 2 and write no file."""
 
 EPILOG = """\
 destinations (--to):
