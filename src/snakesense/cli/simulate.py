@@ -70,8 +70,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=positive, metavar="S",
                    help=f"length of the motion (default {DEFAULT_SECONDS:g}; --motion csv: the file's length)")
     p.add_argument("--rate", type=positive, default=100.0, metavar="HZ",
-                   help="rows per second of -o and --truth (default 100); the sensors' own rate is the "
-                        "profile's rate_hz")
+                   help="rows per second of -o angles.csv and --truth (default 100; a CAN log holds every "
+                        "sample); the sensors' own rate is the profile's rate_hz")
     p.add_argument("--motion", choices=MOTION_KINDS, metavar="KIND",
                    help=f"{', '.join(MOTION_KINDS)} (default random; csv with --motion-csv)")
     p.add_argument("--motion-csv", metavar="FILE", help="joint trajectory: t_s, j1_x_deg, j1_y_deg, ... "
