@@ -27,6 +27,7 @@ from ..model import Robot, RobotFileError
 from ..sim.live import CanTransmitter, PtyTransmitter, play
 from ..sim.motion import MOTION_KINDS
 from ..sim.simulate import DEFAULT_SECONDS, OUTPUTS, Simulation, output_for, simulate, write_output, write_truth
+from ..sim.tracker import load_tracker_profile, simulate_tracker, write_tracker
 from ..sources.can import parse_can_uri
 from .common import describe_error, non_negative, non_negative_int, positive, stop_on_signals
 
@@ -42,6 +43,8 @@ and write what they measured and the ground truth, or send the samples live in r
                      without a bus
   --truth truth.csv  at the same t_s, the true joint angles and poses of P1..Pn and G in the
                      SHAPE.csv format, from the virtual robot (Pinocchio)
+  --tracker FILE     what a Polhemus Patriot with its probe on G would have recorded (60 Hz
+                     ASCII records; --tracker-profile: latency, source pose, probe offset, noise)
   --to DEST          every sample in real time on a CAN bus or on pseudo-terminals, until the
                      motion ends or Ctrl-C (files are written first)
 
@@ -84,6 +87,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="FILE", help="what the sensors sent, in the format of the suffix: "
                    f"{', '.join(OUTPUTS)} (see above; replaced atomically)")
     p.add_argument("--truth", metavar="truth.csv", help="the true joint angles and poses (replaced atomically)")
+    p.add_argument("--tracker", metavar="patriot.txt", help="what a Polhemus Patriot with its probe on G would have "
+                   "recorded (ASCII records; the tracker model: docs/simulation.md; replaced atomically)")
+    p.add_argument("--tracker-profile", metavar="TRACKER.toml", help="the tracker model's profile (default: "
+                   "snakesense/data/patriot_profile.toml; keys left out keep its values)")
     p.add_argument("--to", metavar="DEST", help="send live in real time: can:INTERFACE:CHANNEL[@BITRATE] or "
                    "serial (see below)")
     p.add_argument("--quiet", action="store_true", help="no summary lines")
@@ -96,11 +103,11 @@ class _Refused(ValueError):
 
 
 def _check_outputs(args: argparse.Namespace) -> list[Path]:
-    outputs = [Path(p) for p in (args.output, args.truth) if p]
-    inputs = [Path(p) for p in (args.robot, args.profile, args.motion_csv) if p]
+    outputs = [Path(p) for p in (args.output, args.truth, args.tracker) if p]
+    inputs = [Path(p) for p in (args.robot, args.profile, args.motion_csv, args.tracker_profile) if p]
     resolved = [p.resolve() for p in outputs]
-    if len(resolved) == 2 and resolved[0] == resolved[1]:
-        raise _Refused(f"-o and --truth are the same file: {args.output}")
+    if len(set(resolved)) < len(resolved):
+        raise _Refused(f"two outputs are the same file (-o, --truth, --tracker): {outputs[0]}")
     if args.output:
         output_for(args.output)  # a ValueError naming the suffixes there are
     for path, full in zip(outputs, resolved):
@@ -138,10 +145,13 @@ def _run(args: argparse.Namespace) -> int:
         raise _Refused("--motion csv needs --motion-csv FILE (a joint trajectory CSV)")
     if motion != "csv" and args.motion_csv:
         raise _Refused(f"--motion-csv goes with --motion csv, not --motion {motion}")
-    if not (args.output or args.truth or args.to):
-        raise _Refused("nothing to do: give -o angles.csv, --truth truth.csv and/or --to DEST")
+    if not (args.output or args.truth or args.tracker or args.to):
+        raise _Refused("nothing to do: give -o angles.csv, --truth truth.csv, --tracker patriot.txt and/or --to DEST")
+    if args.tracker_profile and not args.tracker:
+        raise _Refused("--tracker-profile goes with --tracker FILE")
     destination = _destination(args.to)
     _check_outputs(args)
+    tracker_model = load_tracker_profile(args.tracker_profile) if args.tracker else None  # fails before any file
     seconds = args.seconds if args.seconds is not None else (None if motion == "csv" else DEFAULT_SECONDS)
 
     robot = Robot.from_toml(args.robot)
@@ -154,6 +164,11 @@ def _run(args: argparse.Namespace) -> int:
     try:
         if args.output or args.truth:
             _write_files(sim, args, motion, time.perf_counter() - started, say)
+        if tracker_model is not None:
+            record = simulate_tracker(sim, tracker_model)
+            write_tracker(args.tracker, record, tracker_model)
+            say(f"simulated a {tracker_model.name} tracker with its probe on G ({tracker_model.rate_hz:g} Hz, latency "
+                f"{tracker_model.latency_ms:g} ms): {len(record.t_s)} records to {args.tracker}")
         if transmitter is not None:
             _live(sim, transmitter, destination, say)
     finally:
