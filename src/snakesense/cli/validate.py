@@ -1,14 +1,16 @@
-"""``snakesense validate hil``: the paper's HIL method (snakesense.validate.hil) from the command line."""
+"""``snakesense validate hil`` and ``validate tracker``: the paper's two testing methods
+(snakesense.validate.hil, snakesense.validate.tracker) from the command line."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
 from ..validate.hil import DEFAULT_TOLERANCE_DEG, DEFAULT_TOLERANCE_MM, summary_lines, validate_hil
-from .common import ProgressBar, describe_error, non_negative_int, positive
+from .common import ProgressBar, describe_error, non_negative, non_negative_int, positive
 
 
 HIL_HELP = """\
@@ -30,7 +32,7 @@ disagree beyond the tolerances, 2 bad input."""
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``validate`` subcommand (with ``hil``) to an argparse subparsers object."""
     fmt = argparse.RawDescriptionHelpFormatter
-    p = subparsers.add_parser("validate", formatter_class=fmt, help="validate the shape algorithm (HIL method)",
+    p = subparsers.add_parser("validate", formatter_class=fmt, help="validate the shape algorithm (HIL, tracker)",
                               description="Validation methods for the shape-sensing algorithm.")
     methods = p.add_subparsers(dest="validate_method", metavar="METHOD", required=True)
     h = methods.add_parser("hil", formatter_class=fmt, help="algorithm vs virtual robot on the same sensor data",
@@ -49,6 +51,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     h.add_argument("--threads", type=non_negative_int, default=0, metavar="N", help="core threads (default 0: all cores)")
     h.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     h.set_defaults(func=run)
+    register_tracker(methods)
     return p
 
 
@@ -84,4 +87,107 @@ def run(args: argparse.Namespace) -> int:
               f"wrote {Path(args.report) / 'report.html'}", file=sys.stderr)
     if args.check and not result["hil"]["agreement"]["within_tolerance"]:
         return 1
+    return 0
+
+
+TRACKER_HELP = """\
+Compares the pose of the end effector G computed by snakesense (--shape SHAPE.csv computed
+elsewhere, or --estimator on --input ANGLES.csv) with an external tracker whose probe is on
+the end effector (--tracker FILE, --format patriot|optitrack|csv; docs/formats.md). The two
+clocks are aligned (offset, and drift on recordings of 120 s or more) by correlating G's
+speed and angular speed, the tracker's frame and probe are registered to the base P0 and to
+G by least squares over the whole trajectory (a hand-eye problem), and G's errors
+snakesense - tracker are reported per coordinate: MAE, RMSE, max and the tracker's range
+(x, y, z in mm; roll, pitch, yaw in deg), like the paper's Section 4.2.
+
+Writes DIR/report.json, DIR/report.html (self-contained) and PNG figures in the style of the
+paper's Figs. 12-13 (docs/validation.md). DIR is replaced as a whole when complete. What
+registration absorbs of a real error (a wrong tool offset, for one): docs/validation.md.
+Exit status: 0 report written, 2 bad input."""
+
+
+def register_tracker(methods: Any) -> None:
+    """Add ``validate tracker`` to the methods' subparsers."""
+    from ..estimators import ESTIMATORS
+    from ..io.tracker import FORMATS, MM_PER_UNIT
+    from ..validate.tracker import TRIM_S
+
+    t = methods.add_parser("tracker", formatter_class=argparse.RawDescriptionHelpFormatter,
+                           help="G against an external tracker (Polhemus Patriot, OptiTrack, CSV)",
+                           description="The paper's end-effector test against a tracker (Section 4.2).\n\n"
+                                       + TRACKER_HELP)
+    t.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
+    src = t.add_mutually_exclusive_group(required=True)
+    src.add_argument("--shape", metavar="SHAPE.csv", help="G's poses computed elsewhere (SHAPE.csv)")
+    src.add_argument("--input", metavar="ANGLES.csv", help="sensor angles: snakesense computes G (see --estimator)")
+    t.add_argument("--tracker", required=True, metavar="FILE", help="the tracker's recording")
+    t.add_argument("--format", required=True, choices=FORMATS, help="patriot (Polhemus ASCII), optitrack (Motive "
+                   "CSV export) or csv (t_s,x_mm,y_mm,z_mm + qw,qx,qy,qz or roll_deg,pitch_deg,yaw_deg)")
+    t.add_argument("--units", choices=tuple(MM_PER_UNIT), help="the file's length unit where it does not say it "
+                   "(patriot: in or cm, required; optitrack: from its header)")
+    t.add_argument("--rate", type=positive, metavar="HZ", help="patriot records without timestamps: their rate "
+                   "(default 60)")
+    t.add_argument("--probe", metavar="NAME", help="the Patriot station number or the Motive rigid body "
+                   "(default: the first station, the only rigid body)")
+    t.add_argument("--time-offset", type=_finite, metavar="S", help="t_tracker - t_robot in seconds: skips the "
+                   "time alignment (and the drift)")
+    t.add_argument("--registration", metavar="FILE", help="measured tracker_from_base and probe_from_g (TOML, "
+                   "docs/formats.md) instead of fitting them")
+    t.add_argument("--estimator", default="direct", metavar="NAME",
+                   help=f"with --input: the shape estimator (default direct; available: {', '.join(sorted(ESTIMATORS))})")
+    t.add_argument("--calibration", metavar="FILE", help="with --input: a calibration file (as in shape)")
+    t.add_argument("--trim", type=non_negative, default=TRIM_S, metavar="S",
+                   help=f"left out at each end of the overlap (default {TRIM_S:g} s)")
+    t.add_argument("--report", required=True, metavar="DIR", help="report directory (created or replaced)")
+    t.add_argument("--threads", type=non_negative_int, default=0, metavar="N", help="core threads (default 0: all)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    t.set_defaults(func=run_tracker)
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}")
+    return value
+
+
+def _tracker_command_line(args: argparse.Namespace) -> list[str]:
+    words = ["snakesense", "validate", "tracker", args.robot]
+    for option in ("shape", "input", "tracker", "format", "units", "rate", "probe", "time_offset", "registration",
+                   "calibration"):
+        value = getattr(args, option)
+        if value is not None:
+            words += [f"--{option.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
+    if args.estimator != "direct":
+        words += ["--estimator", args.estimator]
+    return words + ["--report", args.report]
+
+
+def run_tracker(args: argparse.Namespace) -> int:
+    """Run ``snakesense validate tracker``; 0 done, 2 bad input."""
+    from ..validate.tracker import summary_lines as tracker_summary, validate_tracker
+
+    if args.shape and (args.estimator != "direct" or args.calibration):
+        print("snakesense: error: --estimator and --calibration go with --input (a SHAPE.csv is already computed)",
+              file=sys.stderr)
+        return 2
+    try:
+        with ProgressBar(False if args.quiet else None, unit=" steps", units={"reading": " rows"}, describe=True,
+                         delay=0.5) as bar:
+            result = validate_tracker(args.robot, args.tracker, args.format, args.report, shape_path=args.shape,
+                                      input_path=args.input, units=args.units, rate_hz=args.rate, probe=args.probe,
+                                      time_offset_s=args.time_offset, registration_path=args.registration,
+                                      estimator=args.estimator, calibration_path=args.calibration, trim_s=args.trim,
+                                      threads=args.threads, progress=bar, command=_tracker_command_line(args))
+    except (ValueError, OSError) as e:  # TrackerFileError, ValidationError, CsvError, RobotFileError, CalibrationError
+        print(f"snakesense: error: {describe_error(e)}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        for line in tracker_summary(result):
+            print(f"snakesense validate tracker: {line}", file=sys.stderr)
+        print(f"snakesense validate tracker: {result['frames']['compared']} frames compared; wrote "
+              f"{Path(args.report) / 'report.html'}", file=sys.stderr)
     return 0

@@ -314,8 +314,9 @@ def _report_files() -> set[str]:
                                              for kind in report.FIGURE_KINDS}
 
 
-def _prepare_target(target: Path, inputs: Sequence[str | None]) -> None:
-    """Refuse a --report DIR that is a file, or holds anything but a previous report, or an input."""
+def _prepare_target(target: Path, inputs: Sequence[str | None], files: set[str] | None = None) -> None:
+    """Refuse a --report DIR that is a file, or holds anything but a previous report (``files``:
+    its file names, default the HIL report's), or an input."""
     if target.exists() and not target.is_dir():
         raise ValidationError(f"{target}: exists and is not a directory; --report needs a directory")
     inside = target.resolve()
@@ -323,7 +324,8 @@ def _prepare_target(target: Path, inputs: Sequence[str | None]) -> None:
         if path is not None and inside in Path(path).resolve().parents:
             raise ValidationError(f"{path}: is inside --report {target}, which is replaced as a whole")
     if target.is_dir():
-        foreign = sorted(p.name for p in target.iterdir() if p.name not in _report_files())
+        allowed = _report_files() if files is None else files
+        foreign = sorted(p.name for p in target.iterdir() if p.name not in allowed)
         if foreign:
             raise ValidationError(f"{target}: holds '{foreign[0]}', which is not part of a report; the report "
                                   f"directory is replaced as a whole, so give a new or empty directory or a "
