@@ -286,7 +286,7 @@ def drift_windows(coarse: dict, duration_s: float) -> list[dict]:
     search = int(DRIFT_SEARCH_S * GRID_HZ)
     base = int(round((coarse["offset_s"] - (k0 - r0)) * GRID_HZ))
     for start in range(0, len(fr) - width + 1, width):
-        best = (-np.inf, 0)
+        best, scores = (-np.inf, 0), {}
         for lag in range(base - search, base + search + 1):
             j = start + lag
             if j < 0 or j + width > len(fk):
@@ -298,11 +298,15 @@ def drift_windows(coarse: dict, duration_s: float) -> list[dict]:
                 if m.sum() < width // 2:
                     break
                 vals.append(np.corrcoef(a[m], b[m])[0, 1])
-            if len(vals) == 2 and np.mean(vals) > best[0]:
-                best = (float(np.mean(vals)), lag)
+            if len(vals) == 2:
+                scores[lag] = float(np.mean(vals))
+                if scores[lag] > best[0]:
+                    best = (scores[lag], lag)
         if np.isfinite(best[0]):
+            a, b, c = scores.get(best[1] - 1), best[0], scores.get(best[1] + 1)
+            frac = 0.5 * (a - c) / (a - 2 * b + c) if a is not None and c is not None and a - 2 * b + c < 0 else 0.0
             windows.append({"t_s": float(r0 + (start + width / 2) / GRID_HZ),
-                            "offset_s": float((k0 - r0) + best[1] / GRID_HZ), "peak": best[0]})
+                            "offset_s": float((k0 - r0) + (best[1] + frac) / GRID_HZ), "peak": best[0]})
     return windows
 
 

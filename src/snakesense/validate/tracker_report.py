@@ -87,7 +87,9 @@ def _coordinate_figure(plt: Any, comp: Any, result: dict, kind: str) -> Any:
 
 
 def _alignment_figure(plt: Any, comp: Any, result: dict, alignment: dict, fit: Any) -> Any:
-    fig, axes = plt.subplots(2, 2, figsize=(15.0, 8.0))
+    windows = alignment.get("windows")
+    rows = 3 if windows else 2
+    fig, axes = plt.subplots(rows, 2, figsize=(15.0, 4.0 * rows))
     coarse = alignment.get("coarse")
     ax = axes[0, 0]
     if coarse is not None:
@@ -143,20 +145,28 @@ def _alignment_figure(plt: Any, comp: Any, result: dict, alignment: dict, fit: A
     ax.set_title(f"rotation between the two orientations of G: MAE {rot['mae']:.3g} deg")
     ax.set_xlabel("t (s, robot clock)")
     ax.set_ylabel("angle (deg)")
-    windows = alignment.get("windows")
     if windows:
-        twin = axes[1, 0].twinx()
+        gs = axes[2, 0].get_gridspec()
+        for a in axes[2]:
+            a.remove()
+        ax = fig.add_subplot(gs[2, :])
         w = np.array([[d["t_s"], d["offset_s"]] for d in windows])
-        twin.plot(w[:, 0], w[:, 1] * 1000.0, "o", color=TRACKER_COLOUR, ms=4, label="offset per window")
+        ax.plot(w[:, 0], w[:, 1] * 1000.0, "o", color=TRACKER_COLOUR, ms=5, label="offset of each 30 s window")
         tt = np.linspace(comp.t_s[0], comp.t_s[-1], 50)
-        twin.plot(tt, fit.offset(tt) * 1000.0, "-", color=TRACKER_COLOUR, lw=1.0, label="fitted offset and drift")
-        twin.set_ylabel("offset (ms)", color=TRACKER_COLOUR)
-        twin.legend(loc="upper right", fontsize=8)
+        ax.plot(tt, fit.offset(tt) * 1000.0, "-", color="0.25", lw=1.0,
+                label=f"fitted: {result['time_offset_s'] * 1000:+.1f} ms at {fit.t_ref_s:.0f} s, drift "
+                      f"{result['clock_drift_ppm']:+.1f} ppm")
+        ax.set_title("clock offset over the recording")
+        ax.set_xlabel("t (s, robot clock)")
+        ax.set_ylabel("t_tracker - t_robot (ms)")
+        ax.legend(loc="upper left", fontsize=9)
+        ax.grid(True, alpha=0.3)
     for a in axes.ravel():
         if a.axison:
             a.grid(True, alpha=0.3)
     fig.suptitle("Time alignment and registration residual")
-    fig.subplots_adjust(left=0.06, right=0.95, bottom=0.07, top=0.91, wspace=0.22, hspace=0.35)
+    fig.subplots_adjust(left=0.06, right=0.97, bottom=0.07 if rows == 2 else 0.05, top=0.91 if rows == 2 else 0.93,
+                        wspace=0.22, hspace=0.35 if rows == 2 else 0.45)
     return fig
 
 
@@ -200,7 +210,7 @@ def html(result: dict, directory: Path) -> str:
              "g_yaw_deg": "G<sub>&gamma;</sub> (yaw)"}
     sentences = []
     for keys, unit in ((("g_x_mm", "g_y_mm", "g_z_mm"), "mm"), (("g_roll_deg", "g_pitch_deg", "g_yaw_deg"), "deg")):
-        sentences.append("; ".join(f"for {names[k]} {_f(m[k]['mae'])} {unit} at a range of {m[k]['range']:.1f} {unit}"
+        sentences.append("; ".join(f"for {names[k]} is {_f(m[k]['mae'])} {unit} at a range of {m[k]['range']:.1f} {unit}"
                                    for k in keys))
     drift = result["clock_drift_ppm"]
     rows = "".join(
@@ -237,7 +247,7 @@ def html(result: dict, directory: Path) -> str:
         "the end effector. The two recordings are aligned in time and the tracker's frame and probe are registered "
         "to the robot's base P0 and to G by least squares over the whole trajectory; what that registration can and "
         "cannot absorb: docs/validation.md.</p>",
-        f"<p><b>Result.</b> The MAE obtained {sentences[0]}. For the orientation, {sentences[1]}. "
+        f"<p><b>Result.</b> The MAE obtained {sentences[0]}. The MAE obtained {sentences[1]}. "
         f"Over {result['frames']['compared']} frames, t_s {result['frames']['t_first_s']:.2f} .. "
         f"{result['frames']['t_last_s']:.2f} s.</p>",
         f"<ul>{warnings}</ul>" if warnings else "",
