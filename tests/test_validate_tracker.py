@@ -319,3 +319,18 @@ def test_simulate_writes_the_tracker_file_reproducibly(tmp_path, capsys):
                         str(bad)]) == 2
     assert "unknown key 'whatever'" in capsys.readouterr().err
     assert not (tmp_path / "c.csv").exists() and not (tmp_path / "c.txt").exists()
+
+
+def test_an_estimator_gets_one_frame_per_row(tmp_path):
+    """--estimator other than direct runs the registry's estimator frame by frame: checked with direct itself."""
+    from snakesense.validate.tracker import _estimate_rows
+
+    robot_path = tmp_path / "robot.toml"
+    robot_path.write_text(ROBOT_TOML)
+    robot = Robot.from_toml(robot_path)
+    sim = simulate(robot, motion="random", seconds=2.0, seed=8)
+    t_s, euler = sim.angles_table(100.0)
+    batch = hil.run_algorithm(robot, euler, "euler")
+    rows = _estimate_rows(robot, t_s, euler, "euler", "direct")
+    np.testing.assert_allclose(rows.xyz_mm, batch.xyz_mm, atol=1e-12)
+    np.testing.assert_allclose(rows.p0_from_body, batch.p0_from_body, atol=1e-12)
