@@ -96,8 +96,8 @@ def test_unknown_estimator_lists_the_available_ones(robot3):
     assert isinstance(make_estimator("direct", robot3), DirectEstimator)
 
 
-def test_calibration_files_are_refused_clearly(tmp_path):
-    with pytest.raises(CalibrationError, match="calibration files are not supported yet"):
+def test_a_missing_calibration_file_is_named(tmp_path):
+    with pytest.raises(CalibrationError, match="cal.toml: calibration file not found"):
         load_calibration(tmp_path / "cal.toml")
 
 
@@ -399,7 +399,7 @@ def test_run_stops_after_seconds_and_a_replay_without_server_ends_the_run(tmp_pa
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--calibration", "cal.toml"], "cal.toml: calibration files are not supported yet"),
+    (["--calibration", "cal.toml"], "cal.toml: calibration file not found"),
     (["--estimator", "kalman"], "unknown estimator 'kalman'; available: direct"),
     (["--record", "."], "a recording is already there"),
 ])

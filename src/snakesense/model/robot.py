@@ -14,6 +14,7 @@ import numpy as np
 
 from .. import _core
 from . import robotfile
+from .calibration import Calibration, load_calibration
 from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, Geometry, RobotFileError, Sensor,
                     Tool)
 from .urdf import urdf_from_robot
@@ -171,6 +172,12 @@ class Robot:
             return cls(**kwargs)
         except ValueError as e:  # what only the whole robot can check (e.g. a sensor's mounting)
             raise RobotFileError(f"{source}: {e}") from None
+
+    def with_calibration(self, calibration: str | Path | Calibration) -> "Robot":
+        """This robot with the sensor mountings of a calibration file (or Calibration) in place of
+        the robot file's ``rpy_deg``. A file made for another robot (name, modules, joint order)
+        is a CalibrationError (a ValueError) naming the file; docs/calibration.md."""
+        return load_calibration(calibration).apply(self)
 
     @property
     def sensor_count(self) -> int:

@@ -33,13 +33,13 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from .. import _core
 from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, Geometry, RobotFileError,
                     Sensor, Tool)
+from .tomlfile import read_toml
 
 _TOP_KEYS = ("name", "modules", "d1_mm", "d2_mm", "joint_order", "joint_limit_deg", "joint_effort_nm",
              "joint_velocity_deg_s", "tool", "module", "sensors", "geometry")
@@ -234,17 +234,5 @@ def read_robot_file(path: str | Path) -> tuple[dict[str, Any], str]:
     """Read a robot description file: (``Robot``'s keyword arguments, the name used in errors).
     Every problem is a RobotFileError naming the file and key; ``Robot.from_toml`` is the front."""
     source = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise RobotFileError(f"{source}: robot file not found") from None
-    except IsADirectoryError:
-        raise RobotFileError(f"{source}: is a directory, not a robot file") from None
-    except OSError as e:
-        raise RobotFileError(f"{source}: cannot read robot file: {e.strerror or e}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise RobotFileError(f"{source}: TOML syntax error: {e}") from None
-    except UnicodeDecodeError as e:
-        raise RobotFileError(f"{source}: not UTF-8 text (byte {e.start})") from None
+    data = read_toml(path, "robot file", RobotFileError)
     return robot_arguments(data, source), source
