@@ -29,10 +29,11 @@ ALLOWED = {
     "io": {"model", "_core", "_version"},
     "sources": {"model", "io", "_core", "_version"},
     "estimators": {"model", "io", "_core", "_version"},
-    "live": {"model", "io", "sources", "estimators", "_core", "_version"},
+    "calibration": {"model", "io", "sources", "estimators", "_core", "_version"},
+    "live": {"model", "io", "sources", "estimators", "calibration", "_core", "_version"},
     "sim": {"model", "io", "sources", "estimators", "_core", "_version"},
     "validate": {"model", "io", "sources", "estimators", "sim", "_core", "_version"},
-    "cli": {"model", "io", "sources", "estimators", "live", "sim", "validate", "_core", "_version"},
+    "cli": {"model", "io", "sources", "estimators", "calibration", "live", "sim", "validate", "_core", "_version"},
     "": {"model", "io", "sources", "_version", "cli"},
     "__main__": {"cli"},
 }

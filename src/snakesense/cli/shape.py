@@ -28,6 +28,8 @@ def register(sub: Any) -> None:
     p.add_argument("robot", metavar="ROBOT.toml", help="robot description (docs/formats.md)")
     p.add_argument("angles", metavar="ANGLES.csv", help="sensor angles, one row per frame")
     p.add_argument("-o", "--output", metavar="SHAPE.csv", required=True, help="output CSV (replaced atomically)")
+    p.add_argument("--calibration", metavar="FILE", help="calibration file (snakesense calibrate): the sensors' "
+                   "measured mountings in place of the robot file's; one made for another robot is an error")
     p.add_argument("--threads", type=non_negative_int, default=0, metavar="N", help="worker threads (default 0: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
     p.set_defaults(func=run)
@@ -35,6 +37,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     robot = Robot.from_toml(args.robot)
+    if args.calibration is not None:
+        robot = robot.with_calibration(args.calibration)
     with ProgressBar(False if args.quiet else None, unit=" rows", unit_scale=True) as bar:
         stats = run_shape(robot, args.angles, args.output, threads=args.threads, progress=bar)
     if not args.quiet:

@@ -42,6 +42,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     h.add_argument("--truth", metavar="TRUTH.csv", help="true joint angles and poses (SHAPE.csv format)")
     h.add_argument("--shape", metavar="SHAPE.csv", help="the algorithm's output computed elsewhere, instead of "
                    "running snakesense's core")
+    h.add_argument("--calibration", metavar="FILE", help="calibration file (snakesense calibrate) applied on both "
+                   "sides: the sensors' measured mountings; one made for another robot is an error")
     h.add_argument("--report", required=True, metavar="DIR", help="report directory (created or replaced)")
     h.add_argument("--tolerance-mm", type=positive, default=DEFAULT_TOLERANCE_MM, metavar="MM",
                    help=f"agreement tolerance for positions (default {DEFAULT_TOLERANCE_MM:g})")
@@ -57,7 +59,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 def _command_line(args: argparse.Namespace) -> list[str]:
     words = ["snakesense", "validate", "hil", args.robot, "--input", args.input]
-    for option in ("truth", "shape"):
+    for option in ("truth", "shape", "calibration"):
         if getattr(args, option):
             words += [f"--{option}", getattr(args, option)]
     words += ["--report", args.report]
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
                          delay=0.5) as bar:
             result = validate_hil(args.robot, args.input, args.report, truth_path=args.truth, shape_path=args.shape,
                                   threads=args.threads, tolerance_mm=args.tolerance_mm, tolerance_deg=args.tolerance_deg,
-                                  progress=bar, command=_command_line(args))
+                                  progress=bar, command=_command_line(args), calibration_path=args.calibration)
     except (ValueError, OSError) as e:  # ValidationError, CsvError, RobotFileError
         print(f"snakesense: error: {describe_error(e)}", file=sys.stderr)
         return 2

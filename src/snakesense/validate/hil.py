@@ -350,15 +350,19 @@ def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: 
                  shape_path: str | None = None, threads: int = 0, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
                  tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
                  progress: Callable[[str, int, int | None], None] | None = None,
-                 command: Sequence[str] | None = None) -> dict:
+                 command: Sequence[str] | None = None, calibration_path: str | None = None) -> dict:
     """Run the HIL validation and write the report into ``report_dir``; returns the report's dict.
+
+    calibration_path: a calibration file whose mountings both sides use (robot.with_calibration).
 
     progress(stage, done, total) follows the stages "reading" (rows), "virtual model" (frames)
     and "figures".
     """
     target = Path(report_dir)
-    _prepare_target(target, (robot_path, input_path, truth_path, shape_path))
+    _prepare_target(target, (robot_path, input_path, truth_path, shape_path, calibration_path))
     robot = Robot.from_toml(robot_path)
+    if calibration_path is not None:
+        robot = robot.with_calibration(calibration_path)
     return _validate(robot, robot_path, input_path, target, truth_path, shape_path, threads, tolerance_mm,
                      tolerance_deg, command, Steps(progress))
 
