@@ -72,7 +72,10 @@ def server(robot):
     def control(command):
         future = Future()
         replies.append(command)
-        future.set_result({"ok": True, "recording": command["on"], "dir": "/tmp/x"})
+        if command["cmd"] == "calibrate":  # the pipeline's reply when the robot moved
+            future.set_result({"ok": False, "error": "the robot was not still"})
+        else:
+            future.set_result({"ok": True, "recording": command["on"], "dir": "/tmp/x"})
         return future
 
     srv = Server(robot, host="127.0.0.1", port=0, rate_hz=100.0, control=control)
@@ -278,12 +281,12 @@ def test_ws_control_messages_and_their_replies(server, robot):
     out = run_async(ws_session(server.base_url + "ws", script))
     assert out["pause"] == {"reply": "pause", "ok": True, "paused": True}
     assert out["paused_frame"]["seq"] == out["first"]["seq"] and out["paused_frame"]["paused"] is True
-    assert out["calibrate"] == {"reply": "calibrate", "ok": False, "error": "calibration is not available yet"}
+    assert out["calibrate"] == {"reply": "calibrate", "ok": False, "error": "the robot was not still"}
     assert out["api_paused"]["seq"] == 0 and out["api_paused"]["paused"] is True
     assert out["resume"] == {"reply": "resume", "ok": True, "paused": False}
     assert out["after"]["seq"] == 4 and out["after"]["paused"] is False  # frames 1..3 came while paused
     assert out["record"] == {"reply": "record", "ok": True, "recording": True, "dir": "/tmp/x"}
-    assert server.commands == [{"cmd": "record", "on": True}]
+    assert server.commands == [{"cmd": "calibrate"}, {"cmd": "record", "on": True}]
     assert out["record_bad"]["ok"] is False and "on" in out["record_bad"]["error"]
     assert out["unknown"]["reply"] == "jump" and out["unknown"]["ok"] is False
     assert "known: pause, resume, record, calibrate" in out["unknown"]["error"]

@@ -173,7 +173,11 @@ server.on("upgrade", (req, socket, head) => {
       } else if (cmd.cmd === "record") {
         recording = cmd.on === true;
         reply({ ok: true, recording, dir: "/tmp/mock-recording" });
-      } else if (cmd.cmd === "calibrate") reply({ ok: false, error: "calibration is not available yet" });
+      } else if (cmd.cmd === "calibrate") {
+        // like the server: the reply when the frames are in (here at once), the twist before and after
+        const twist = (k) => Array.from({ length: n }, (_, j) => k * (j % 3) * 0.5);
+        reply({ ok: true, file: "/tmp/mock-recording/calibration-mock.toml", frames: 300, twist_before_deg: twist(1), twist_after_deg: twist(0) });
+      }
       else reply({ ok: false, error: `unknown command ${JSON.stringify(cmd.cmd)}` });
     });
   });

@@ -138,7 +138,8 @@ async function main() {
     }
 
     await page.click("#calibrate");
-    await page.waitForFunction(() => /^calibrate: /.test(document.getElementById("message").textContent ?? ""), null, { timeout: TIMEOUT_MS });
+    // "calibrate: hold ..." while the frames come in, then the reply (applied, or why not)
+    await page.waitForFunction(() => /^calibrate: (?!hold)/.test(document.getElementById("message").textContent ?? ""), null, { timeout: TIMEOUT_MS });
     check("calibrate shows the server's reply", true, { message: await page.textContent("#message") });
 
     await page.click("#pause");

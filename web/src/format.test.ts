@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { age, DASH, fixed, healthCounts, namesNotOk, replyText, sensorRowState } from "./format";
+import { age, calibrateText, calibrationProgressText, DASH, fixed, healthCounts, namesNotOk, replyText, sensorRowState } from "./format";
 import type { SensorHealth } from "./protocol";
 
 const sensor = (platform: number, status: SensorHealth["status"], twist_deg: number | null, age_ms: number | null = 3): SensorHealth => ({ platform, status, twist_deg, age_ms });
@@ -30,6 +30,13 @@ describe("format", () => {
     const sensors = [sensor(0, "ok", null), sensor(1, "ok", 6), sensor(2, "stale", 0), sensor(3, "missing", null, null), sensor(4, "ok", -1)];
     expect(healthCounts(sensors, 5, { ok: 9, stale: 9, missing: 9, twist: 9 })).toEqual({ ok: 2, stale: 1, missing: 1, twist: 1 });
     expect(namesNotOk(sensors)).toBe("P2, P3");
+  });
+
+  it("calibration: the progress, the twist before and after, the file; a refusal as it came", () => {
+    expect(calibrationProgressText({ done_s: 1.25, total_s: 3 })).toBe("calibrate: hold the robot still in the reference pose: 1.3 of 3 s");
+    const reply = { reply: "calibrate", ok: true, file: "/run/calibration-1.toml", twist_before_deg: [1.234, -0.5], twist_after_deg: [0.001, -0.0001] };
+    expect(calibrateText(reply)).toBe("calibrate: applied; twist per joint before 1.23 -0.50 deg, after 0.00 0.00 deg; wrote /run/calibration-1.toml");
+    expect(calibrateText({ reply: "calibrate", ok: false, error: "P3 moved" })).toBe("calibrate: P3 moved");
   });
 
   it("replies: the error when refused, the extra fields when done", () => {

@@ -49,6 +49,18 @@ export function namesNotOk(sensors: readonly SensorHealth[]): string {
   return sensors.filter((s) => s.status !== "ok").map((s) => `P${s.platform}`).join(", ");
 }
 
+/** A live calibration's progress as one line for the message area. */
+export function calibrationProgressText(c: { done_s: number; total_s: number }): string {
+  return `calibrate: hold the robot still in the reference pose: ${c.done_s.toFixed(1)} of ${c.total_s} s`;
+}
+
+/** The reply of the calibrate command: the twist of each joint before and after, and the file. */
+export function calibrateText(reply: { ok: boolean; error?: unknown; [k: string]: unknown }): string {
+  if (!reply.ok) return replyText("calibrate", reply);
+  const list = (v: unknown) => (Array.isArray(v) ? v.map((x) => fixed(typeof x === "number" ? x : null, 2)).join(" ") : DASH);
+  return `calibrate: applied; twist per joint before ${list(reply.twist_before_deg)} deg, after ${list(reply.twist_after_deg)} deg; wrote ${String(reply.file)}`;
+}
+
 /** The reply of a control command as one line for the message area. */
 export function replyText(cmd: string, reply: { ok: boolean; error?: unknown; [k: string]: unknown }): string {
   if (!reply.ok) return `${cmd}: ${typeof reply.error === "string" ? reply.error : "refused"}`;

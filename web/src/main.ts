@@ -4,7 +4,7 @@
 
 import "./style.css";
 import { Connection, browserDeps } from "./connection";
-import { replyText } from "./format";
+import { calibrateText, calibrationProgressText, replyText } from "./format";
 import { Panels } from "./panels";
 import { GPlot } from "./plot";
 import { sameGeometry, type Frame, type RobotInfo } from "./protocol";
@@ -85,14 +85,21 @@ const connection = new Connection({ robot: apiUrl(location, "robot", token), ws:
     }
     paused = f.paused;
     recording = f.recording;
+    if (f.calibration !== undefined) {
+      const text = calibrationProgressText(f.calibration);
+      if (text !== calibrationShown) panels.showMessage((calibrationShown = text));
+    }
   },
   badMessage: (e) => panels.badMessage(e),
 });
 
-async function send(cmd: { cmd: string; [k: string]: unknown }): Promise<void> {
+let calibrationShown = "";
+const CALIBRATE_S = 3; // the live calibration holds still this long (docs/api.md, "calibrate")
+
+async function send(cmd: { cmd: string; [k: string]: unknown }, timeoutMs?: number): Promise<void> {
   try {
-    const reply = await connection.command(cmd);
-    panels.showMessage(replyText(cmd.cmd, reply), !reply.ok);
+    const reply = await connection.command(cmd, timeoutMs);
+    panels.showMessage(cmd.cmd === "calibrate" ? calibrateText(reply) : replyText(cmd.cmd, reply), !reply.ok);
     if (reply.ok && (cmd.cmd === "pause" || cmd.cmd === "resume")) paused = cmd.cmd === "pause";
     if (reply.ok && cmd.cmd === "record") recording = cmd.on === true;
     panels.setControls(paused, recording);
@@ -105,7 +112,10 @@ async function send(cmd: { cmd: string; [k: string]: unknown }): Promise<void> {
 for (const details of document.querySelectorAll("details")) details.addEventListener("toggle", () => (panelFrame = null));
 panels.pauseButton.addEventListener("click", () => void send({ cmd: paused ? "resume" : "pause" }));
 panels.recordButton.addEventListener("click", () => void send({ cmd: "record", on: !recording }));
-document.getElementById("calibrate")!.addEventListener("click", () => void send({ cmd: "calibrate" }));
+document.getElementById("calibrate")!.addEventListener("click", () => {
+  panels.showMessage((calibrationShown = "calibrate: hold the robot still in the reference pose (every platform parallel to the base)"));
+  void send({ cmd: "calibrate", seconds: CALIBRATE_S }, (CALIBRATE_S + 10) * 1000);
+});
 document.getElementById("reset-view")!.addEventListener("click", () => scene?.resetView());
 
 let lastRaf = 0, lastPanels = 0, lastPlot = 0, lastRate = 0, receivedAtRate = 0, rafAtRate = 0;

@@ -87,6 +87,15 @@ describe("parseFrame", () => {
 });
 
 describe("parseMessage", () => {
+  it("a frame may carry a live calibration's progress; a bad one is named", () => {
+    const f = frameJson(3) as Record<string, unknown>;
+    f.calibration = { state: "hold still", done_s: 1.5, total_s: 3 };
+    const m = parseMessage(JSON.stringify(f), 2);
+    expect(m.kind === "frame" && m.frame.calibration).toEqual({ state: "hold still", done_s: 1.5, total_s: 3 });
+    f.calibration = { state: "hold still", done_s: "1.5", total_s: 3 };
+    expect(errorOf(() => parseMessage(JSON.stringify(f), 2))).toMatch(/^calibration: /);
+  });
+
   it("tells frames from command replies", () => {
     const m = parseMessage(JSON.stringify(frameJson(3)), 2);
     expect(m.kind === "frame" && m.frame.seq).toBe(3);

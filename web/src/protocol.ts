@@ -56,6 +56,14 @@ export interface Frame {
   degraded: boolean;
   paused: boolean;
   recording: boolean;
+  calibration?: CalibrationProgress; // present while a live calibration collects frames (docs/api.md)
+}
+
+/** A live calibration's progress, in the frames while it runs: hold still for total_s. */
+export interface CalibrationProgress {
+  state: string;
+  done_s: number;
+  total_s: number;
 }
 
 export interface Reply {
@@ -231,6 +239,7 @@ export function checkFrame(json: unknown, modules: number): Frame {
   o.degraded = optBool(o, "degraded", "");
   o.paused = optBool(o, "paused", "");
   o.recording = optBool(o, "recording", "");
+  if (!calibrationIsValid(o.calibration)) throw new ProtocolError("calibration", "expected {state, done_s, total_s} with finite numbers");
   return o as unknown as Frame;
 }
 
@@ -291,7 +300,12 @@ export function frameIsValid(json: unknown, modules: number): boolean {
     if (s.status !== "ok" && s.status !== "stale" && s.status !== "missing") return false;
     if (!fixNumOrNull(s, "age_ms") || !fixNumOrNull(s, "twist_deg")) return false;
   }
-  return fixNumOrNull(o, "latency_ms") && fixFlag(o, "degraded") && fixFlag(o, "paused") && fixFlag(o, "recording");
+  return fixNumOrNull(o, "latency_ms") && fixFlag(o, "degraded") && fixFlag(o, "paused") && fixFlag(o, "recording") && calibrationIsValid(o.calibration);
+}
+
+/** Absent, or a calibration progress with finite done_s and total_s. */
+function calibrationIsValid(c: unknown): boolean {
+  return c === undefined || (isObj(c) && typeof c.state === "string" && isFiniteNum(c.done_s) && isFiniteNum(c.total_s));
 }
 
 /** One /ws text message: a frame, or the reply to a control command. */

@@ -14,7 +14,6 @@ from ..estimators import ESTIMATORS
 from ..live import DEFAULT_RATE_HZ, LiveRun, Pipeline, PipelineStats, Result, live
 from ..live.session import DEFAULT_HOST, DEFAULT_PORT
 from ..model import Robot
-from ..model.calibration import load_calibration
 from ..sources import DEFAULT_MAX_AGE_MS, Source
 from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, port, positive, stop_on_signals
 
@@ -178,7 +177,8 @@ def add_live_options(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--max-age-ms", type=positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
                    help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
     if not demo:
-        p.add_argument("--calibration", metavar="FILE", help="calibration file (not supported yet)")
+        p.add_argument("--calibration", metavar="FILE", help="calibration file (snakesense calibrate): the "
+                       "sensors' measured mountings; one made for another robot is an error")
         p.add_argument("--estimator", default="direct", metavar="NAME",
                        help=f"shape estimator (default direct; available: {', '.join(sorted(ESTIMATORS))})")
     p.add_argument("--record", metavar="DIR", help="write DIR/angles.csv and DIR/shape.csv as the run goes "
@@ -195,9 +195,9 @@ def add_live_options(p: argparse.ArgumentParser, *, demo: bool) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.calibration is not None:  # before anything is opened
-        load_calibration(args.calibration)
     robot = Robot.from_toml(args.robot)
+    if args.calibration is not None:  # before anything is opened
+        robot.with_calibration(args.calibration)
     run_live(robot, args.source, rate_hz=args.rate, max_age_ms=args.max_age_ms, estimator=args.estimator,
              calibration=args.calibration, record=args.record, host=args.host, port=args.port,
              serve=not args.no_server, open_browser=args.open, seconds=args.seconds, fast=args.fast, quiet=args.quiet)

@@ -30,9 +30,10 @@ from typing import Any, Iterable, Protocol
 
 import numpy as np
 
+from ..calibration.live import DEFAULT_SECONDS, LiveCalibration
 from ..estimators import make_estimator
 from ..model import Robot, Shape
-from ..model.calibration import load_calibration
+from ..model.calibration import Calibration
 from ..sources import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, Source, frames
 from .recorder import Recorder, new_recording_dir
 
@@ -52,6 +53,7 @@ class Result:
                  sensor has been heard yet
     ready_s      time.monotonic() when the result was ready (outputs add their own delay)
     recording    whether a Recorder is attached
+    calibration  while a live calibration collects frames, its progress (state, done_s, total_s)
     """
 
     frame: Frame
@@ -59,6 +61,7 @@ class Result:
     latency_ms: float
     ready_s: float
     recording: bool = False
+    calibration: dict | None = None
 
 
 class Window:
@@ -135,8 +138,13 @@ class Pipeline:
 
     outputs: objects with ``on_result(Result)`` and ``close()``, called in order every cycle.
     record_root: where ``record on`` commands without a directory create recordings.
+    calibration: a calibration file (or Calibration) applied to the robot's sensor mountings.
     Commands (``submit``, thread-safe; the server's control messages): {"cmd": "record",
-    "on": bool}; they run in the pipeline's thread between cycles.
+    "on": bool} and {"cmd": "calibrate", "seconds": S, "level_base": bool}; they run in the
+    pipeline's thread between cycles. A calibration collects S seconds of frames (the robot
+    held still in the reference pose) and replies when done: the file is written next to the
+    recording (into it while recording, else into record_root) and applied at once; outputs
+    with ``set_robot`` are told the calibrated robot.
     """
 
     MAX_PENDING_COMMANDS = 64
@@ -149,8 +157,12 @@ class Pipeline:
         self.source = source
         self.assembler = FrameAssembler(robot, rate_hz, max_age_ms)
         self.period_s = self.assembler.period_s
-        self.calibration = None if calibration is None else load_calibration(calibration)
+        if calibration is not None:
+            robot = self.robot = robot.with_calibration(calibration)
+        self.calibration: Calibration | str | Path | None = calibration
+        self.estimator_name = estimator
         self.estimator = make_estimator(estimator, robot)
+        self.calibrating: tuple[LiveCalibration, Future] | None = None
         self.outputs = list(outputs)
         self.recorder: Recorder | None = None
         self.last_recording: Recorder | None = None
@@ -194,13 +206,15 @@ class Pipeline:
             except queue.Empty:
                 return
             try:
-                reply = self._command(command, source_ended)
+                reply = self._command(command, source_ended, future)
             except (OSError, ValueError, RuntimeError) as e:
                 reply = {"ok": False, "error": str(e)}
-            if not future.done():
+            if reply is not None and not future.done():
                 future.set_result(reply)
 
-    def _command(self, command: dict, source_ended: bool) -> dict:
+    def _command(self, command: dict, source_ended: bool, future: Future) -> dict | None:
+        if command.get("cmd") == "calibrate":
+            return self._start_calibration(command, source_ended, future)
         if command.get("cmd") != "record":
             return {"ok": False, "error": f"the pipeline has no command {command.get('cmd')!r}"}
         on = command.get("on")
@@ -218,6 +232,56 @@ class Pipeline:
             return {"ok": True, "recording": False}
         return {"ok": True, "recording": False, "dir": str(recorder.directory.resolve()), "rows": recorder.rows}
 
+    # ---- live calibration ----
+
+    def _start_calibration(self, command: dict, source_ended: bool, future: Future) -> dict | None:
+        if self.calibrating is not None:
+            return {"ok": False, "error": "a calibration is already running: hold still"}
+        if source_ended:
+            return {"ok": False, "error": "the source has ended: nothing to calibrate from"}
+        level_base = command.get("level_base", False)
+        if not isinstance(level_base, bool):
+            return {"ok": False, "error": '"level_base" must be true or false'}
+        collector = LiveCalibration(self.robot, command.get("seconds", DEFAULT_SECONDS), self.assembler.rate_hz,
+                                    level_base=level_base, source=f"live calibration from {self.source.uri}")
+        self.calibrating = (collector, future)
+        return None  # the reply comes when the frames are in
+
+    def _calibration_step(self, frame: Frame) -> None:
+        collector, future = self.calibrating
+        if not collector.add(frame):
+            return
+        self.calibrating = None
+        recorder = self.recorder or self.last_recording
+        directory = recorder.directory if recorder is not None else self.record_root
+        try:
+            outcome = collector.finish(directory)
+        except (OSError, ValueError) as e:
+            outcome = None
+            reply = {"ok": False, "error": str(e)}
+        else:
+            reply = outcome.reply
+        if outcome is not None and outcome.robot is not None:
+            self.set_robot(outcome.robot)
+            self.calibration = outcome.path
+        if not future.done():
+            future.set_result(reply)
+
+    def set_robot(self, robot: Robot) -> None:
+        """Use ``robot`` (e.g. newly calibrated mountings) from the next frame on, and tell the outputs."""
+        self.robot = robot
+        self.estimator = make_estimator(self.estimator_name, robot)
+        for output in self.outputs:
+            if hasattr(output, "set_robot"):
+                output.set_robot(robot)
+
+    def _cancel_calibration(self, why: str) -> None:
+        if self.calibrating is not None:
+            _, future = self.calibrating
+            self.calibrating = None
+            if not future.done():
+                future.set_result({"ok": False, "error": why})
+
     # ---- the loop ----
 
     def run(self, stop: threading.Event | None = None, seconds: float | None = None) -> PipelineStats:
@@ -228,7 +292,7 @@ class Pipeline:
         """
         stats, source, period = self.stats, self.source, self.period_s
         realtime = source.realtime
-        estimator, shape, outputs = self.estimator, self._shape, self.outputs
+        shape, outputs = self._shape, self.outputs
         start = time.monotonic()
         stats.started_s = start
         deadline = math.inf if seconds is None else start + seconds
@@ -238,15 +302,17 @@ class Pipeline:
         try:
             for frame in driver:
                 t0 = time.perf_counter()
-                # the calibration stage goes here once calibration files exist (load_calibration refuses them)
-                estimator.estimate(frame, shape)
+                # the calibration stage: the sensors' mountings, applied by the estimator's robot
+                self.estimator.estimate(frame, shape)
                 newest_age_ms = _newest_age_ms(frame.age_ms)
                 if realtime:
                     latency_ms = (source.now_s() - frame.t_s) * 1000.0 + newest_age_ms
                 else:
                     latency_ms = (time.perf_counter() - t0) * 1000.0 if newest_age_ms == newest_age_ms else math.nan
                 ready = time.monotonic()
-                result = Result(frame, shape, latency_ms, ready, self.recorder is not None)
+                calibrating = self.calibrating
+                result = Result(frame, shape, latency_ms, ready, self.recorder is not None,
+                                None if calibrating is None else calibrating[0].progress)
                 self.last = result
                 for output in outputs:
                     output.on_result(result)
@@ -263,6 +329,8 @@ class Pipeline:
                     if first_t != first_t:
                         first_t = frame.t_s
                     stats.skipped = max(0, round((frame.t_s - first_t) / period) + 1 - stats.frames)
+                if calibrating is not None:
+                    self._calibration_step(frame)
                 if not self._commands.empty():
                     self.handle_commands()
                 cycle_s = time.perf_counter() - t0
@@ -280,6 +348,7 @@ class Pipeline:
             raise
         finally:
             driver.close()
+            self._cancel_calibration(f"the run stopped ({stats.ended}) before the calibration was complete")
             stats.seconds = time.monotonic() - start
             if self.recorder is not None:
                 self.recorder.flush()

@@ -39,7 +39,7 @@ from .pipeline import Result, Window
 API_VERSION = 1
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 COMMANDS = ("pause", "resume", "record", "calibrate")
-CONTROL_TIMEOUT_S = 5.0
+CONTROL_TIMEOUT_S = 5.0  # a calibration is given its seconds on top of this
 MAX_QUEUED_REPLIES = 64  # a client that sends commands and reads no replies is disconnected
 _NON_FINITE = re.compile(rb"-?Infinity|NaN")
 
@@ -250,6 +250,7 @@ class Server:
         self.frames_published = 0
         self.frames_sent = 0
         self.frames_dropped = 0  # to slow clients, all clients together
+        self._description_args = (rate_hz, max_age_ms)
         self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
         self._encoder = FrameEncoder(robot.modules)
         self._cookie = f"snakesense-token-{port}"
@@ -334,12 +335,20 @@ class Server:
 
     # ---- the pipeline's side (its thread) ----
 
+    def set_robot(self, robot: Robot) -> None:
+        """A new description of the same robot (e.g. calibrated mountings) for /api/robot."""
+        self.robot = robot
+        self._robot_json = _encode(robot_description(robot, *self._description_args))
+
     def on_result(self, result: Result) -> None:
         """Serialise the frame once and hand it to the loop (at most one wake-up pending)."""
         loop = self._loop
         if loop is None:
             return
-        self._pending = _Item(self._encoder.encode(result), result.latency_ms, result.ready_s)
+        data = self._encoder.encode(result)
+        if result.calibration is not None:  # a live calibration's progress
+            data = data[:-1] + b',"calibration":' + _encode(result.calibration) + b"}"
+        self._pending = _Item(data, result.latency_ms, result.ready_s)
         if not self._wake_scheduled:
             self._wake_scheduled = True
             try:
@@ -518,19 +527,28 @@ class Server:
             self._set_paused(False)
             return {"reply": name, "ok": True, "paused": False}
         if name == "calibrate":
-            return {"reply": name, "ok": False, "error": "calibration is not available yet"}
+            seconds = command.get("seconds", 3.0)
+            if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not 0.5 <= seconds <= 60:
+                return {"reply": name, "ok": False, "error": '"seconds" must be a number of seconds in 0.5..60'}
+            if not isinstance(command.get("level_base", False), bool):
+                return {"reply": name, "ok": False, "error": '"level_base" must be true or false'}
+            return await self._control(name, {k: command[k] for k in ("seconds", "level_base") if k in command},
+                                       CONTROL_TIMEOUT_S + seconds, "calibration is not available")
         if name == "record":
             if not isinstance(command.get("on"), bool):
                 return {"reply": name, "ok": False, "error": 'record needs "on": true or false'}
-            if self.control is None:
-                return {"reply": name, "ok": False, "error": "recording is not available"}
-            try:
-                reply = await asyncio.wait_for(asyncio.wrap_future(self.control({"cmd": name, "on": command["on"]})),
-                                               CONTROL_TIMEOUT_S)
-            except asyncio.TimeoutError:
-                return {"reply": name, "ok": False, "error": "the pipeline did not answer in time"}
-            return {"reply": name, **reply}
+            return await self._control(name, {"on": command["on"]}, CONTROL_TIMEOUT_S, "recording is not available")
         return {"reply": name, "ok": False, "error": f"unknown command {name!r}; known: {', '.join(COMMANDS)}"}
+
+    async def _control(self, name: str, fields: dict, timeout_s: float, unavailable: str) -> dict:
+        """A command for the pipeline (``control``), awaited for at most ``timeout_s``."""
+        if self.control is None:
+            return {"reply": name, "ok": False, "error": unavailable}
+        try:
+            reply = await asyncio.wait_for(asyncio.wrap_future(self.control({"cmd": name, **fields})), timeout_s)
+        except asyncio.TimeoutError:
+            return {"reply": name, "ok": False, "error": "the pipeline did not answer in time"}
+        return {"reply": name, **reply}
 
     def _set_paused(self, paused: bool) -> None:
         if paused == self.paused:

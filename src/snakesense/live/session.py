@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 from ..estimators import make_estimator
 from ..model import Robot
-from ..model.calibration import load_calibration
+from ..model.calibration import Calibration
 from ..sources import DEFAULT_MAX_AGE_MS, Source, open_source
 from .pipeline import DEFAULT_RATE_HZ, Pipeline, PipelineStats
 from .recorder import Recorder
@@ -36,7 +36,8 @@ class LiveRun:
 
 
 def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ,
-         max_age_ms: float = DEFAULT_MAX_AGE_MS, estimator: str = "direct", calibration: str | None = None,
+         max_age_ms: float = DEFAULT_MAX_AGE_MS, estimator: str = "direct",
+         calibration: str | Path | Calibration | None = None,
          record: str | None = None, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, serve: bool = True,
          seconds: float | None = None, fast: bool = False, stop: threading.Event | None = None,
          on_started: Callable[[Pipeline, Any], None] | None = None,
@@ -48,11 +49,12 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
     With a server, a source that ends leaves the last frame on show until a stop;
     on_source_ended(pipeline, server) is called then. on_started(pipeline, server or None) is
     called once everything is set up, before the first cycle (the command line prints its
-    banner there; benchmarks and tests look inside).
+    banner there; benchmarks and tests look inside). ``calibration``: a calibration file (or
+    Calibration) applied to the robot's sensor mountings; one made for another robot is an error.
     """
     stop = stop if stop is not None else threading.Event()
-    if calibration is not None:
-        load_calibration(calibration)
+    if calibration is not None:  # before anything is opened: a file for another robot is an error
+        robot = robot.with_calibration(calibration)
     make_estimator(estimator, robot)
     if record is not None:
         for name in ("angles.csv", "shape.csv"):
