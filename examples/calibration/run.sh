@@ -1,0 +1,38 @@
+#!/bin/sh
+# The calibration acceptance figure (docs/calibration.md): for each seed, simulate the n = 4 robot
+# of robot.toml with the WT901 profile and 2 deg random mounting errors (profile.toml), 3 s still
+# in the reference pose then 30 s of random motion; calibrate it three ways (the reference pose
+# over the 3 s, free motion with a 1 s reference stretch, free motion alone); compute the shape
+# with each calibration file; print G's mean absolute error per axis over the motion against the
+# truth, and against an aligned robot (the true mountings) on the same data. SEEDS="1 2 3" to vary;
+# ROBOT=examples/calibration/robot-30deg.toml for the same robot with joints of +-30 deg.
+# Writes build/calibration/NAME/seed-N/ under the repository (NAME: the robot file's).
+set -eu
+cd "$(dirname "$0")/../.."
+BIN=${BIN:-.venv/bin}
+SEEDS=${SEEDS:-"1 2 3 4 5"}
+HERE=examples/calibration
+ROBOT=${ROBOT:-$HERE/robot.toml}
+TOP=build/calibration/$(basename "$ROBOT" .toml)
+for SEED in $SEEDS; do
+    OUT=$TOP/seed-$SEED
+    rm -rf "$OUT"
+    mkdir -p "$OUT"
+    "$BIN/snakesense" simulate "$ROBOT" --profile $HERE/profile.toml --motion random --still 3 \
+        --seconds 30 --seed "$SEED" -o "$OUT/angles.csv" --truth "$OUT/truth.csv" --quiet
+    "$BIN/snakesense" calibrate "$ROBOT" --input "$OUT/angles.csv" --window 0:3 \
+        -o "$OUT/reference.toml" --quiet
+    "$BIN/snakesense" calibrate "$ROBOT" --input "$OUT/angles.csv" --method motion --window 3: \
+        --reference 1:2 -o "$OUT/motion-reference.toml" --quiet
+    # without a reference the output states its assumptions (motion.txt); it may refuse (too little motion)
+    "$BIN/snakesense" calibrate "$ROBOT" --input "$OUT/angles.csv" --method motion --window 3: \
+        -o "$OUT/motion.toml" > "$OUT/motion.txt" 2>&1 || true
+    "$BIN/python" $HERE/table.py aligned "$ROBOT" $HERE/profile.toml "$SEED" "$OUT/aligned.toml"
+    "$BIN/snakesense" shape "$ROBOT" "$OUT/angles.csv" -o "$OUT/shape-none.csv" --quiet
+    for CAL in aligned reference motion-reference motion; do
+        [ -f "$OUT/$CAL.toml" ] || continue
+        "$BIN/snakesense" shape "$ROBOT" "$OUT/angles.csv" --calibration "$OUT/$CAL.toml" \
+            -o "$OUT/shape-$CAL.csv" --quiet
+    done
+done
+"$BIN/python" $HERE/table.py table "$TOP" $SEEDS
