@@ -8,7 +8,7 @@ What it checks, reading every module's source (nothing is imported or run):
    ``if TYPE_CHECKING:`` is for annotations only and does not count; a registry that loads its
    entries by name (importlib, strings) is not an import.
 2. The arrows of the data path point one way: each package imports only the packages its row of
-   ALLOWED names (cli -> live/validate/sim -> estimators/sources/io -> model -> the C extension).
+   ALLOWED names (cli -> live/validate/sim -> calibration -> estimators/sources/io -> model -> the C extension).
 3. Only snakesense.cli parses arguments or talks to the terminal: no argparse, no tqdm and no
    print() outside it.
 4. The source registry's modules (snakesense.sources.SOURCES) never import the registry back.
