@@ -176,3 +176,24 @@ def test_the_server_checks_the_calibrate_message(message, error):
         srv.close()
     assert first == {"reply": "calibrate", "ok": False, "error": error}
     assert second == {"reply": "calibrate", "ok": False, "error": "calibration is not available"}
+
+
+def test_a_missing_or_mostly_stale_sensor_fails_the_live_calibration(tmp_path):
+    from types import SimpleNamespace
+
+    from snakesense.calibration.live import LiveCalibration
+
+    r = robot()
+    still = np.zeros((4, 3))
+    collector = LiveCalibration(r, seconds=1.0, rate_hz=100.0)
+    done = False
+    for k in range(100):
+        state = ("ok", "ok", "stale" if k % 3 == 0 else "ok", "ok")
+        done = collector.add(SimpleNamespace(t_s=k / 100, euler_deg=still + 0.01 * np.sin(k), state=state))
+    assert done
+    outcome = collector.finish(tmp_path)
+    assert outcome.robot is None and "sensor P2 was stale" in outcome.reply["error"] and not list(tmp_path.iterdir())
+    collector = LiveCalibration(r, seconds=1.0, rate_hz=100.0)
+    assert collector.add(SimpleNamespace(t_s=0.0, euler_deg=still, state=("ok", "missing", "ok", "ok")))
+    assert collector.finish(tmp_path).reply == {"ok": False, "error": "sensor P1 missing during the calibration: "
+                                                                        "every sensor must be heard"}

@@ -22,7 +22,7 @@ from ..model import Robot
 from ..model.rotations import matrix_from_euler_deg
 from . import write_calibration
 from .recording import Recording
-from .reference import HEADING_SPREAD_MAX_DEG, TILT_SPREAD_MAX_DEG, StillnessError, reference_pose
+from .reference import HEADING_SPREAD_MAX_DEG, TILT_SPREAD_MAX_DEG, reference_pose
 
 DEFAULT_SECONDS = 3.0
 SECONDS_RANGE = (0.5, 60.0)
@@ -38,7 +38,8 @@ class LiveOutcome:
 
 
 class LiveCalibration:
-    """Collects ``seconds`` of frames (every sensor "ok") and calibrates from them."""
+    """Collects ``seconds`` of frames and calibrates from them. A missing sensor ends it at once; a
+    sensor stale in more than 10 % of the frames fails it at the end (like a file's)."""
 
     def __init__(self, robot: Robot, seconds: float = DEFAULT_SECONDS, rate_hz: float = 100.0, *,
                  level_base: bool = False, source: str = "live"):
@@ -52,6 +53,7 @@ class LiveCalibration:
         self.frames_needed = max(2, int(round(self.seconds * rate_hz)))
         self._t = np.empty(self.frames_needed)
         self._euler = np.empty((self.frames_needed, robot.sensor_count, 3))
+        self._stale = np.zeros((self.frames_needed, robot.sensor_count), dtype=bool)
         self.count = 0
         self.error: str | None = None
         self.started_s = time.monotonic()
@@ -66,12 +68,13 @@ class LiveCalibration:
         """Take a frame; True when the collection is complete (or failed: ``error``)."""
         if self.error is not None:
             return True
-        bad = [f"P{p} {s}" for p, s in enumerate(frame.state) if s != "ok"]
-        if bad:
-            self.error = f"sensor {', '.join(bad)} during the calibration: every sensor must be ok; try again"
+        missing = [f"P{p}" for p, s in enumerate(frame.state) if s == "missing"]
+        if missing:
+            self.error = f"sensor {', '.join(missing)} missing during the calibration: every sensor must be heard"
             return True
         self._t[self.count] = frame.t_s
         self._euler[self.count] = frame.euler_deg
+        self._stale[self.count] = [s != "ok" for s in frame.state]
         self.count += 1
         return self.count >= self.frames_needed
 
@@ -81,12 +84,11 @@ class LiveCalibration:
             return LiveOutcome({"ok": False, "error": self.error})
         t = self._t[: self.count]
         euler = self._euler[: self.count].copy()
-        rec = Recording(t - t[0], matrix_from_euler_deg(euler), euler, np.zeros(euler.shape[:2], dtype=bool),
-                        self.source)
+        rec = Recording(t - t[0], matrix_from_euler_deg(euler), euler, self._stale[: self.count].copy(), self.source)
         try:
             cal = reference_pose(self.robot, rec, level_base=self.level_base, input_name=self.source,
                                  max_tilt_spread_deg=TILT_SPREAD_MAX_DEG, max_heading_spread_deg=HEADING_SPREAD_MAX_DEG)
-        except StillnessError as e:
+        except ValueError as e:  # StillnessError, a stale sensor
             return LiveOutcome({"ok": False, "error": str(e).replace(f"{self.source}: ", "", 1)})
         stamp = stamp or time.strftime("%Y%m%d-%H%M%S")
         path = Path(directory) / f"calibration-{stamp}.toml"
