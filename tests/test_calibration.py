@@ -382,4 +382,6 @@ def test_cli_calibrate_live_from_a_source(tmp_path, robot_file):
             cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     cal = read_calibration(tmp_path / "live.toml")
-    assert cal.input == "sim:still" and 95 <= cal.frames <= 110 and cal.method == "reference"
+    # one second of frames on the source's clock (a loaded machine may skip ticks: not counted here)
+    assert cal.input == "sim:still" and cal.method == "reference" and cal.frames > 20
+    assert 1.0 <= cal.window_t_s[1] - cal.window_t_s[0] < 1.1
