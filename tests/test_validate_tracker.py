@@ -16,7 +16,7 @@ from snakesense.io.tracker import read_tracker
 from snakesense.sim.simulate import simulate, write_angles
 from snakesense.sim.tracker import load_tracker_profile, simulate_tracker, write_tracker
 from snakesense.validate import hil
-from snakesense.validate.tracker import (METRIC_KEYS, REPORT_FILES, align_and_register, metrics, robot_g,
+from snakesense.validate.tracker import (METRIC_KEYS, REPORT_FILES, align_and_register, metrics, robot_g, validate_tracker,
                                          validate_tracker)
 
 ROBOT_TOML = """\
@@ -297,7 +297,7 @@ def test_bad_input_exits_2_and_writes_nothing(main_case, tmp_path, capsys):
     assert "--units in or --units cm" in capsys.readouterr().err
     assert main(base + ["--tracker", str(case.patriot), "--format", "patriot", "--units", "cm", "--calibration",
                         str(case.robot_path)]) == 2
-    assert "calibration files are not supported yet" in capsys.readouterr().err
+    assert "unknown key 'name'" in capsys.readouterr().err  # a robot file is not a calibration file
     assert main(base + ["--tracker", str(case.patriot), "--format", "patriot", "--units", "cm", "--estimator",
                         "kalman"]) == 2
     assert "unknown estimator 'kalman'" in capsys.readouterr().err
@@ -334,3 +334,27 @@ def test_an_estimator_gets_one_frame_per_row(tmp_path):
     rows = _estimate_rows(robot, t_s, euler, "euler", "direct")
     np.testing.assert_allclose(rows.xyz_mm, batch.xyz_mm, atol=1e-12)
     np.testing.assert_allclose(rows.p0_from_body, batch.p0_from_body, atol=1e-12)
+
+
+def test_a_calibration_file_is_applied_to_the_estimate(main_case, tmp_path):
+    """--calibration turns the sensors' mountings before the estimate, as in `shape`."""
+    from snakesense.calibration import write_calibration
+    from snakesense.model.calibration import Calibration, SensorCalibration
+
+    case, _, _ = main_case
+    robot = Robot.from_toml(case.robot_path)
+    reports = {}
+    for name, last_deg in (("square", 0.0), ("turned", 3.0)):
+        sensors = tuple(SensorCalibration(platform=p, rpy_deg=(0.0, last_deg if p == robot.modules else 0.0, 0.0))
+                        for p in range(robot.sensor_count))
+        cal = Calibration(robot=robot.name, modules=robot.modules, joint_order=robot.joint_order, method="reference",
+                          sensors=sensors)
+        write_calibration(cal, tmp_path / f"{name}.toml")
+        reports[name] = validate_tracker(str(case.robot_path), str(case.patriot), "patriot", str(tmp_path / name),
+                                         input_path=str(case.angles), units="cm",
+                                         calibration_path=str(tmp_path / f"{name}.toml"))
+    plain = validate_tracker(str(case.robot_path), str(case.patriot), "patriot", str(tmp_path / "plain"),
+                             input_path=str(case.angles), units="cm")
+    assert reports["square"]["metrics"] == plain["metrics"]
+    assert reports["turned"]["metrics"] != plain["metrics"]
+    assert reports["square"]["inputs"]["calibration"] == str(tmp_path / "square.toml")

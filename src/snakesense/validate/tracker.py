@@ -620,9 +620,11 @@ def validate_tracker(robot_path: str, tracker_path: str, tracker_format: str, re
     target = Path(report_dir)
     hil._prepare_target(target, (robot_path, tracker_path, shape_path, input_path, registration_path,
                                  calibration_path), files=set(REPORT_FILES))
-    if calibration_path is not None:
-        load_calibration(calibration_path)  # the calibration stage goes here once calibration files exist
     robot = Robot.from_toml(robot_path)
+    if calibration_path is not None:
+        if shape_path is not None:
+            raise ValueError("--calibration goes with --input (a SHAPE.csv is already computed)")
+        robot = robot.with_calibration(load_calibration(calibration_path, robot))  # the calibration stage
     if estimator != "direct":
         from ..estimators import make_estimator
 
