@@ -316,10 +316,13 @@ def test_cli_calibrate_shape_and_validate(tmp_path, robot_file):
     assert cli("shape", robot_file, angles, "-o", "plain.csv", "--quiet", cwd=tmp_path).returncode == 0
     r = cli("shape", robot_file, angles, "--calibration", "ref.toml", "-o", "cal.csv", "--quiet", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    plain = np.loadtxt(tmp_path / "plain.csv", delimiter=",", skiprows=1)
-    calibrated = np.loadtxt(tmp_path / "cal.csv", delimiter=",", skiprows=1)
+    def g_columns(name):  # SHAPE.csv's columns by name (docs/formats.md)
+        table = np.genfromtxt(tmp_path / name, delimiter=",", names=True)
+        return np.stack([table["g_x_mm"], table["g_y_mm"], table["g_z_mm"]], axis=1)
+
+    plain, calibrated = g_columns("plain.csv"), g_columns("cal.csv")
     expected = robot.with_calibration(tmp_path / "ref.toml").shape(euler).g_xyz_mm
-    assert np.abs(calibrated[:, -6:-3] - expected).max() < 1e-4 and np.abs(plain[:, -6:-3] - expected).max() > 1.0
+    assert np.abs(calibrated - expected).max() < 1e-4 and np.abs(plain - expected).max() > 1.0
     # and by validate hil, on both sides
     r = cli("validate", "hil", robot_file, "--input", angles, "--calibration", "ref.toml", "--report", "rep",
             "--check", "--quiet", cwd=tmp_path)

@@ -16,7 +16,7 @@ from snakesense.io.tracker import read_tracker
 from snakesense.sim.simulate import simulate, write_angles
 from snakesense.sim.tracker import load_tracker_profile, simulate_tracker, write_tracker
 from snakesense.validate import hil
-from snakesense.validate.tracker import (METRIC_KEYS, REPORT_FILES, align_and_register, metrics, robot_g, validate_tracker,
+from snakesense.validate.tracker import (METRIC_KEYS, REPORT_FILES, align_and_register, metrics, robot_g,
                                          validate_tracker)
 
 ROBOT_TOML = """\
