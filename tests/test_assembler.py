@@ -248,6 +248,33 @@ def test_realtime_driver_never_asks_to_wait_past_one_period():
     assert [f.seq for f in got] == list(range(len(got)))
 
 
+def test_realtime_driver_gives_every_row_of_a_replay_a_frame():
+    """A CSV replay: every sensor's sample of row k at the same time. The first row is there at
+    the clock's start: it is a frame of its own, not overwritten by the second row at the first
+    tick (a recording of the replay would lose it)."""
+    rows = 30  # row 0 at the start, row k a little before the tick k periods later
+    samples = [euler(max(0.0, k * 0.01 - 0.0005), p, (float(k), 0.0, 0.0)) for k in range(rows) for p in range(4)]
+    got = list(frames(ClockSource(samples, end_s=samples[-1].t_s), FrameAssembler(ROBOT, rate_hz=100.0)))
+    assert [f.euler_deg[0, 0] for f in got] == [float(k) for k in range(rows)]
+    assert got[0].t_s == 0.0 and got[0].state == ("ok",) * 4
+
+
+class EarlyWakeSource(ClockSource):
+    """Its wait returns after at most 4 ms (a source woken by its data), so that it can end between ticks."""
+
+    def wait(self, timeout_s):
+        super().wait(min(timeout_s, 0.004))
+
+
+def test_realtime_driver_makes_a_last_frame_of_samples_after_the_last_tick():
+    samples = steady(100.0, 0.1) + [euler(0.1032, p, (99.0, 0.0, 0.0)) for p in range(4)]
+    src = EarlyWakeSource(samples, end_s=samples[-1].t_s)
+    got = list(frames(src, FrameAssembler(ROBOT, rate_hz=100.0)))
+    assert src.ended
+    assert got[-1].euler_deg[:, 0].tolist() == [99.0] * 4  # the samples that came after the last tick
+    assert got[-1].t_s > got[-2].t_s and [f.seq for f in got] == list(range(len(got)))
+
+
 def test_realtime_driver_skips_ticks_a_slow_consumer_missed():
     a = FrameAssembler(ROBOT, rate_hz=100.0)
     src = ClockSource(steady(100.0, 0.5), end_s=0.5)
@@ -272,12 +299,15 @@ def test_fast_driver_ticks_on_the_recording_clock():
     got = list(frames(src, a))
     t0 = samples[0].t_s
     ticks = np.array([f.t_s for f in got])
-    np.testing.assert_allclose(ticks, t0 + 0.02 * np.arange(1, len(got) + 1), atol=1e-9)
+    np.testing.assert_allclose(ticks, t0 + 0.02 * np.arange(len(got)), atol=1e-9)  # the first tick is t0
     assert ticks[-1] >= samples[-1].t_s - 1e-9  # the last frame holds the last samples
     for f in got:  # every frame holds exactly the samples up to its tick
         for p in range(4):
             heard = [s for s in samples if s.platform == p and s.t_s <= f.t_s + 1e-12]
-            assert f.euler_deg[p, 0] == heard[-1].values[0]
+            if heard:
+                assert f.euler_deg[p, 0] == heard[-1].values[0]
+            else:  # the first frame, at t0: only P0 had sent by then
+                assert f is got[0] and p > 0 and f.state[p] == "missing"
     states = [f.state[0] for f in got]
     assert "stale" in states and states[-1] == "ok"
     silent = [f for f in got if 1000.2 + 0.025 < f.t_s < 1000.5]

@@ -257,7 +257,7 @@ def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp
         stats = pipeline.run(seconds=WAIT_S)
         pipeline.close()
     assert stats.ended == "source ended"
-    assert stats.frames == len(t_s) - 1  # frame k at t0 + k periods holds row k: the first is at t0 + 1 period
+    assert stats.frames == len(t_s)  # frame k at t0 + k periods holds row k, from row 0 on
     run_shape(robot, tmp_path / "rec" / "angles.csv", tmp_path / "reference.csv")
     recorded = (tmp_path / "rec" / "shape.csv").read_text().splitlines()
     assert recorded[0] == ",".join(shape_columns(robot)) + ",status"
@@ -266,7 +266,7 @@ def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp
         (tmp_path / "reference.csv").read_text()
     with read_angles(tmp_path / "rec" / "angles.csv", robot) as reader:
         angles = np.concatenate([c.angles for c in reader])
-    np.testing.assert_allclose(angles, sensor_angles(t_s[1:], 4), atol=1e-6)
+    np.testing.assert_allclose(angles, sensor_angles(t_s, 4), atol=1e-6)
 
 
 def test_record_commands_from_another_thread_start_and_stop_a_recording(tmp_path, robot3):
@@ -395,7 +395,27 @@ def test_run_stops_after_seconds_and_a_replay_without_server_ends_the_run(tmp_pa
                                     "--record", str(tmp_path / "rec"), "--quiet"),
                             capture_output=True, text=True, timeout=WAIT_S)
     assert result.returncode == 0 and result.stderr == ""
-    assert check_record_files(tmp_path / "rec", Robot.from_toml(robot_file)) == 49
+    assert check_record_files(tmp_path / "rec", Robot.from_toml(robot_file)) == 50  # every row
+
+
+def test_a_recording_of_a_realtime_replay_holds_every_row(tmp_path):
+    """`run ROBOT --source replay:angles.csv --record DIR` in real time: one row of the recording
+    per row of the replay, the first and the last included (rows 50 ms apart at 20 Hz ticks:
+    only a stall of a whole period could fold two rows into one frame)."""
+    robot_file = tmp_path / "robot.toml"
+    robot_file.write_text(ROBOT_TOML.format(n=2))
+    robot = Robot.from_toml(robot_file)
+    csv = tmp_path / "angles.csv"
+    t_s = write_angles_csv(csv, 2, seconds=0.6, rate_hz=20.0)
+    result = subprocess.run(run_cmd("run", str(robot_file), "--source", f"replay:{csv}", "--no-server", "--rate", "20",
+                                    "--record", str(tmp_path / "run1")),
+                            capture_output=True, text=True, timeout=WAIT_S)
+    assert result.returncode == 0, result.stderr
+    assert check_record_files(tmp_path / "run1", robot) == len(t_s) == 12
+    assert f"recorded {len(t_s)} rows" in result.stderr
+    with read_angles(tmp_path / "run1" / "angles.csv", robot) as reader:
+        angles = np.concatenate([c.angles for c in reader])
+    np.testing.assert_allclose(angles, sensor_angles(t_s, 3), atol=1e-6)
 
 
 @pytest.mark.parametrize("extra, message", [

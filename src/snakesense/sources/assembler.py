@@ -198,31 +198,49 @@ def frames(source: Source, assembler: FrameAssembler) -> Iterator[Frame]:
     driver waits (``source.wait``) until the next tick, at most one period, then takes what
     arrived with ``source.read(0)``, so it wakes once per tick, not once per sample (the
     samples' t_s are their arrival times all the same); ticks missed while the consumer was
-    slow are skipped, not caught up. A frame's t_s is the time it was built. A fast replay ticks on the recording's clock: ticks
-    t0 + k * period from its first sample's t0, each frame holding the samples up to its
-    tick, plus a last frame for samples after the last tick.
+    slow are skipped, not caught up. A frame's t_s is the time it was built. The first tick is
+    the clock's start (a replay's first sample is a frame of its own), and samples that come
+    after the last tick of a source that ends make a last frame: a replay's every sample is in
+    some frame. A fast replay ticks on the recording's clock: ticks t0 + k * period (k = 0, 1,
+    ...) from its first sample's t0, each frame holding the samples up to its tick, plus a last
+    frame for samples after the last tick.
     """
     period = assembler.period_s
     if source.realtime:
         next_tick = None
+        added = False  # samples taken since the last frame
         while not source.ended and not source.closed:
             now = source.now_s()
             if next_tick is None:
                 if now != now:  # an empty replay has no clock
                     source.read(0.0)
                     continue
+                # the first tick is the clock's start: what is there already (a replay's first
+                # sample) is a frame at once, not folded into the next tick's
+                first = source.read(0.0)
+                assembler.add_many(first)
+                now = source.now_s()
                 next_tick = now + period
+                if first:
+                    yield assembler.frame(now)
+                continue
             source.wait(max(0.0, min(next_tick - now, period)))  # then all that arrived: one wake-up a tick
-            assembler.add_many(source.read(0.0))
+            samples = source.read(0.0)
+            if samples:
+                assembler.add_many(samples)
+                added = True
             now = source.now_s()
             if now >= next_tick:
                 yield assembler.frame(now)
+                added = False
                 next_tick += period
                 if next_tick <= now:  # the consumer was slow: skip the ticks missed
                     next_tick += (math.floor((now - next_tick) / period) + 1) * period
+        if added and not source.closed:  # the source ended between ticks: its last samples are a frame too
+            yield assembler.frame(source.now_s())
         return
     t0 = None
-    k = 1  # the next tick is t0 + k * period
+    k = 0  # the next tick is t0 + k * period: the first is t0 itself (the first sample is a frame of its own)
     added = False
     while not source.ended and not source.closed:
         for s in source.read(period):
