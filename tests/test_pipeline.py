@@ -418,6 +418,39 @@ def test_a_recording_of_a_realtime_replay_holds_every_row(tmp_path):
     np.testing.assert_allclose(angles, sensor_angles(t_s, 3), atol=1e-6)
 
 
+def test_open_without_a_browser_says_so_with_the_address(tmp_path, monkeypatch):
+    """`run --open` where no browser can start (a headless machine): a line saying so, with the
+    viewer's address, even with --quiet; the run goes on."""
+    robot_file = tmp_path / "robot.toml"
+    robot_file.write_text(ROBOT_TOML.format(n=2))
+    csv = tmp_path / "angles.csv"
+    write_angles_csv(csv, 2, seconds=0.3)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["BROWSER"] = str(tmp_path / "no-such-browser")  # webbrowser.open cannot start it: returns False
+    result = subprocess.run(run_cmd("run", str(robot_file), "--source", f"replay:{csv}", "--port", "0", "--open",
+                                    "--seconds", "1", "--quiet"), capture_output=True, text=True, timeout=WAIT_S,
+                            env=env)
+    assert result.returncode == 0, result.stderr
+    url = re.search(r"serving the viewer at (http://\S+)", result.stderr).group(1)
+    assert f"snakesense: --open: no browser found on this machine (no display?); open {url} in a browser " \
+           "yourself" in result.stderr
+
+    import io
+    import webbrowser
+
+    from snakesense.cli.run import run_live
+
+    def fails(url):
+        raise webbrowser.Error("could not locate runnable browser")
+
+    monkeypatch.setattr(webbrowser, "open", fails)
+    out = io.StringIO()
+    run_live(Robot.from_toml(robot_file), f"replay:{csv}", port=0, seconds=0.5, quiet=True, open_browser=True,
+             out=out, title="snakesense demo")
+    assert re.search(r"^snakesense demo: --open: the browser did not start: could not locate runnable browser; "
+                     r"open http://127\.0\.0\.1:\d+/ in a browser yourself$", out.getvalue(), re.M), out.getvalue()
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--calibration", "cal.toml"], "cal.toml: calibration file not found"),
     (["--estimator", "kalman"], "unknown estimator 'kalman'; available: direct"),

@@ -101,7 +101,7 @@ def run_live(robot: Robot, source: str | Source, *, title: str = "snakesense", q
     def started(pipeline: Pipeline, server: Any) -> None:
         _banner(out, title, robot, pipeline.source, options.get("rate_hz", DEFAULT_RATE_HZ), server, pipeline, quiet)
         if server is not None and open_browser:
-            webbrowser.open(server.url)
+            _open_browser(out, title, server.url)
         if not quiet:
             pipeline.outputs.append(StatusLine(pipeline, out, server))
         if on_started is not None:
@@ -118,6 +118,20 @@ def run_live(robot: Robot, source: str | Source, *, title: str = "snakesense", q
     if not quiet:
         _summary(out, title, result.pipeline, result.recording)
     return result
+
+
+def _open_browser(out: TextIO, title: str, url: str) -> None:
+    """--open: the viewer in the default browser, or say why not and where to point one (also
+    with --quiet: the user asked for it). webbrowser.open returns False when it finds no
+    browser (a headless machine, no DISPLAY) and raises when the one it found fails."""
+    try:
+        opened = webbrowser.open(url)
+        why = "no browser found on this machine (no display?)"
+    except Exception as e:  # noqa: BLE001 - webbrowser.Error, OSError of a browser that fails to start, ...
+        opened, why = False, f"the browser did not start: {e}"
+    if not opened:
+        out.write(f"{title}: --open: {why}; open {url} in a browser yourself\n")
+        out.flush()
 
 
 def _status_close(pipeline: Pipeline) -> None:
