@@ -670,6 +670,86 @@ def test_sim_source_real_time():
     assert assembler.samples.tolist() == [50, 50, 50] and assembler.drops.tolist() == [0, 0, 0]
 
 
+def test_sim_source_gives_every_sample_when_chunks_arrive_interleaved():
+    """With 11 sensors at random phases the first arrivals of a chunk can come before the last
+    of the previous one (the chunks are merged): every sample is still given once, in arrival
+    order. (The merge once replaced the deque under the reader: a fast run then ended after
+    1.5 s of samples, a real-time one gave duplicates.)"""
+    from snakesense.sim.demo import demo_profile, demo_robot
+
+    robot = demo_robot()
+    profile = demo_profile(load_profile(None), robot)
+    with SimSource(robot, profile=profile, seed=0, fast=True, seconds=3.0) as source:
+        got = list(source)
+    assert source.ended and len(got) == source.counters["samples"] == 11 * 300
+    t = [s.t_s for s in got]
+    assert t == sorted(t)
+    for p in range(11):
+        assert [s.counter for s in got if s.platform == p] == [k % 256 for k in range(300)]
+
+
+class SimulationThreads:
+    """Wraps a SimSource's network.simulate: records the thread of every call, optionally slowly."""
+
+    def __init__(self, source: SimSource, delay_s: float = 0.0):
+        self.threads: list[str] = []
+        simulate = source.network.simulate
+
+        def slow_simulate(t_s, joint_deg):
+            import threading
+
+            self.threads.append(threading.current_thread().name)
+            time.sleep(delay_s)
+            return simulate(t_s, joint_deg)
+
+        source.network.simulate = slow_simulate
+
+
+def test_sim_source_real_time_simulates_ahead_in_a_thread_and_gives_the_fast_samples():
+    """In real time the network is simulated ahead of the clock by a producer thread (read only
+    hands out what is due, so making a chunk never delays a frame), and the samples are those of
+    fast=True: the same values and counters, the arrival times shifted by the clock's start."""
+    import threading
+
+    robot = Robot(2)
+    with SimSource(robot, motion="arbitrary", seed=4, fast=True, seconds=1.2) as source:
+        want = list(source)
+    source = SimSource(robot, motion="arbitrary", seed=4, seconds=1.2)
+    calls = SimulationThreads(source)
+    got = []
+    while not source.ended:
+        got += source.read(0.05)
+    source.close()
+    start = source._clock0
+    assert len(got) == len(want) == 3 * 120
+    assert [(s.platform, s.kind, s.values, s.counter) for s in got] == \
+        [(s.platform, s.kind, s.values, s.counter) for s in want]
+    assert max(abs((g.t_s - start) - w.t_s) for g, w in zip(got, want)) < 1e-9
+    # the first second before the clock started, the rest in the producer thread, none in read
+    assert calls.threads[:4] == [threading.current_thread().name] * 4
+    assert calls.threads[4:] == ["snakesense-sim"] and len(calls.threads) == 5
+    assert source.counters["behind_ms"] == 0
+
+
+def test_a_simulation_that_falls_behind_holds_its_clock_and_no_sensor_goes_stale():
+    """A machine too slow for the simulation (here each 0.25 s chunk takes 0.4 s): the source's
+    clock waits for the samples instead of running ahead of them, so the frames built on it never
+    show a stale sensor; the time lost is in behind_ms (and the frames driver's ticks)."""
+    robot = Robot(2)
+    source = SimSource(robot, motion="sweep", seed=1, seconds=2.0, ahead_s=0.25)
+    calls = SimulationThreads(source, delay_s=0.4)
+    start = time.monotonic()
+    built = list(frames(source, FrameAssembler(robot, rate_hz=50.0, max_age_ms=30.0)))
+    wall = time.monotonic() - start
+    source.close()
+    assert source.ended and "snakesense-sim" in calls.threads
+    assert wall > 2.0 + 0.5  # slower than real time ...
+    heard = [f for f in built if "missing" not in f.state]
+    assert len(heard) > 20 and all(f.state == ("ok",) * 3 for f in heard)  # ... and never stale
+    assert max(float(np.max(f.age_ms)) for f in heard) <= 30.0
+    assert source.counters["behind_ms"] >= 100
+
+
 def test_sim_source_with_csv_motion_and_a_profile(tmp_path):
     robot = Robot(2)
     path = tmp_path / "j.csv"

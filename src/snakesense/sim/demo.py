@@ -19,11 +19,12 @@ def demo_robot() -> Robot:
                  tool=Tool(xyz_mm=(0.0, 0.0, 30.0)), name="demo-n10")
 
 
-def demo_source(robot: Robot, seed: int = 0) -> Source:
+def demo_source(robot: Robot, seed: int = 0, ahead_s: float | None = None) -> Source:
     """The demo's source: the simulated WT901 network, random smooth motion, a light magnetic
-    disturbance on a few sensors now and then."""
+    disturbance on a few sensors now and then; simulated ``ahead_s`` ahead of time in a thread
+    (SimSource; 0: inside read, as bench/bench_demo.py compares)."""
     profile = demo_profile(load_profile(None), robot)
-    return SimSource(robot, profile=profile, motion="random", seed=seed)
+    return SimSource(robot, profile=profile, motion="random", seed=seed, ahead_s=ahead_s)
 
 
 DEMO_DISTURBANCE_EVERY_S = 30.0

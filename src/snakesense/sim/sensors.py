@@ -524,7 +524,10 @@ class SensorNetwork:
         true_euler = rpy_deg_from_rotation(world_from_sensor)
 
         disturbance = np.zeros((kn, b))
+        t_lo, t_hi = (float(sample_t.min()) - 1e-6, float(sample_t.max()) + 1e-6) if kn else (0.0, -1.0)
         for d in p.disturbances:
+            if d.start_s > t_hi or d.start_s + d.duration_s < t_lo:  # none of this stretch: it would add zeros
+                continue
             for s in d.sensors:
                 disturbance[:, s] += d.error_deg(sample_t[:, s])
         present = ~lost

@@ -7,12 +7,18 @@ URIs: ``sim`` (random motion), ``sim:MOTION`` with MOTION one of random, sweep, 
 still, or ``sim:csv:FILE`` (a joint trajectory CSV, snakesense.sim.motion). Options (keyword
 arguments of open_source / SimSource): profile (a SensorProfile or a TOML file; default the
 WT901 profile), seed (default 0), seconds (default: endless, or the CSV's length), still_s,
-world_from_base.
+world_from_base, ahead_s (real time: how far ahead the thread simulates, default 1 s).
 
 In real time (the default) samples come when their simulated arrival time is reached on
 time.monotonic() (the clock starts at the first read or now_s), and Sample.t_s is that
-monotonic time, like a live bus. With ``fast=True`` they come as fast as they are made and
-Sample.t_s is the arrival time on the simulation's clock (0 at the start), like a fast replay.
+monotonic time, like a live bus. The network is simulated ahead of time by a thread (``ahead_s``,
+1 s ahead of the clock), so that ``read`` only hands out what is due: making a chunk (a few
+ms) never delays a frame. Should the simulation fall behind all the same (a machine that
+cannot keep up), the source's clock (``now_s``) waits for it instead of running ahead of the
+samples: the simulated sensors are never stale because of the simulator; the time lost shows
+as the pipeline's skipped ticks and in ``behind_ms``. With ``fast=True`` samples come as fast
+as they are made and Sample.t_s is the arrival time on the simulation's clock (0 at the
+start), like a fast replay; the samples are the same in both modes.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import collections
 import heapq
 import math
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -36,23 +43,31 @@ class SimSource(Source):
     """Plays the simulated WT901 network of ``robot`` (module docstring).
 
     The motion is sampled at ``truth_rate_hz`` (1 kHz) and simulated in chunks of about
-    ``chunk_s`` as it is needed. ``motion`` / ``network``: the Motion (the true joint angles
-    at any time: ``motion.joint_deg(t_s)``) and the SensorNetwork. counters: samples (given),
-    dropped (lost by the profile's dropouts). ``ended`` once ``seconds`` (or a CSV motion)
-    are over and every sample was given.
+    ``chunk_s``: in real time by a thread that keeps ``ahead_s`` seconds ahead of the clock
+    (``ahead_s=0``: each chunk made inside ``read`` when it is needed), with ``fast=True``
+    inside ``read``. ``motion`` / ``network``: the Motion (the true joint angles at any time:
+    ``motion.joint_deg(t_s)``) and the SensorNetwork. counters: samples (given), dropped (lost
+    by the profile's dropouts), behind_ms (real time: the longest the clock waited for the
+    simulation, ms). ``ended`` once ``seconds`` (or a CSV motion) are over and every sample
+    was given.
     """
 
     BATCH = 4096
     CHUNK_S = 0.25
     TRUTH_RATE_HZ = 1000.0
+    AHEAD_S = 1.0
 
     def __init__(self, robot: Robot, profile: SensorProfile | str | Path | None = None, motion: str = "random",
                  seed: int = 0, fast: bool = False, seconds: float | None = None, *, still_s: float = 0.0,
-                 csv_path: str | Path | None = None, world_from_base: Any = None, uri: str | None = None):
+                 csv_path: str | Path | None = None, world_from_base: Any = None, uri: str | None = None,
+                 ahead_s: float | None = None):
         super().__init__(uri or ("sim" if motion == "random" and csv_path is None else
                                  f"sim:csv:{csv_path}" if motion == "csv" else f"sim:{motion}"))
         self.robot = robot
         self.realtime = not fast
+        self.ahead_s = self.AHEAD_S if ahead_s is None else float(ahead_s)
+        if not (self.ahead_s >= 0 and math.isfinite(self.ahead_s)):
+            raise ValueError(f"ahead_s must be a number of seconds >= 0, got {ahead_s!r}")
         self.motion = motion_function(robot, motion, seed, seconds, still_s, csv_path)
         self.network = SensorNetwork(robot, profile, seed, world_from_base)
         self.profile = self.network.profile
@@ -66,7 +81,16 @@ class SimSource(Source):
         self._clock0: float | None = None
         self._last_t_s = math.nan
         self._horizon_margin_s = 6.0 * self.profile.sample_jitter_ms / 1000.0
+        self._lock = threading.Lock()  # the pending samples and the generation state (producer vs read)
+        self._producer: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._producer_error: BaseException | None = None
+        self._more = threading.Event()  # set by the producer after each chunk
+        self._behind_s = 0.0
+        self._last_arrival_s = -math.inf  # of all the samples made so far
         self._counters.update(samples=0, dropped=0)
+        if self.realtime:
+            self._counters["behind_ms"] = 0
 
     # ---- generation ----
 
@@ -75,7 +99,8 @@ class SimSource(Source):
         return self.duration_s is not None and self._generated_s >= self.duration_s - 1e-12
 
     def _generate(self) -> None:
-        """Simulate the next chunk and merge its samples into the pending ones (by arrival)."""
+        """Simulate the next chunk and merge its samples into the pending ones (by arrival).
+        Only one thread generates (the producer in real time, else the reader)."""
         start = self._generated_s
         end = (self._chunks + 1) * self._chunk_s
         if self.duration_s is not None:
@@ -83,17 +108,26 @@ class SimSource(Source):
         count = max(2, int(math.ceil((end - start) * self.TRUTH_RATE_HZ - 1e-9)) + 1)
         t_s = np.linspace(start, end, count)
         rec = self.network.simulate(t_s, self.motion.joint_deg(t_s))
-        self._counters["dropped"] += rec.dropped
+        order = self._order
         new = []
         for sample in rec.samples():
-            new.append((sample.t_s, self._order, sample))
-            self._order += 1
-        if self._pending and new and new[0][0] < self._pending[-1][0]:
-            self._pending = collections.deque(heapq.merge(self._pending, new))
-        else:
-            self._pending.extend(new)
-        self._generated_s = end
-        self._chunks += 1
+            new.append((sample.t_s, order, sample))
+            order += 1
+        with self._lock:
+            self._counters["dropped"] += rec.dropped
+            pending = self._pending
+            if pending and new and new[0][0] < pending[-1][0]:  # arrivals overlap the previous chunk's
+                merged = list(heapq.merge(pending, new))
+                pending.clear()  # in place: a reader may hold this deque
+                pending.extend(merged)
+            else:
+                pending.extend(new)
+            self._order = order
+            if new:
+                self._last_arrival_s = max(self._last_arrival_s, new[-1][0])
+            self._generated_s = end
+            self._chunks += 1
+        self._more.set()
 
     def _horizon_s(self) -> float:
         """Samples arriving up to here are final: later chunks cannot give an earlier one."""
@@ -104,28 +138,76 @@ class SimSource(Source):
         while not self._finished_generating and self._horizon_s() <= t_s:
             self._generate()
 
-    # ---- the Source interface ----
+    def _produce(self) -> None:
+        """The producer thread: keep the simulation ``ahead_s`` ahead of the clock."""
+        try:
+            while not self._stop.is_set() and not self._finished_generating:
+                lead = self._horizon_s() - self._elapsed_s()
+                if lead >= self.ahead_s:
+                    self._stop.wait(min(lead - self.ahead_s + 0.5 * self._chunk_s, 0.1))
+                else:
+                    self._generate()
+        except BaseException as e:  # noqa: BLE001 - handed to the reader, which raises it
+            self._producer_error = e
+
+    # ---- the clock ----
+
+    def _start(self) -> None:
+        """Start the clock (real time): with a producer, first simulate ``ahead_s`` of the motion."""
+        if self.ahead_s > 0:
+            while not self._finished_generating and self._generated_s < self.ahead_s - 1e-9:
+                self._generate()
+        self._clock0 = time.monotonic()
+        if self.ahead_s > 0 and not self._finished_generating:
+            self._producer = threading.Thread(target=self._produce, name="snakesense-sim", daemon=True)
+            self._producer.start()
+
+    def _elapsed_s(self) -> float:
+        """Real time since the clock started."""
+        if self._clock0 is None:
+            self._start()
+        return time.monotonic() - self._clock0
 
     def _sim_now(self) -> float:
-        if self._clock0 is None:
-            self._clock0 = time.monotonic()
-        return time.monotonic() - self._clock0
+        """The simulation's clock: real time, but never past the samples made so far (a producer
+        that fell behind holds the clock; the longest hold is kept in behind_ms). Once every
+        sample is made the clock stops at the last arrival."""
+        now = self._elapsed_s()
+        if self._producer is None:
+            return now
+        if self._finished_generating:
+            return min(now, self._last_arrival_s)
+        horizon = self._horizon_s()
+        if now > horizon:
+            if now - horizon > self._behind_s:
+                self._behind_s = now - horizon
+                self._counters["behind_ms"] = int(math.ceil(self._behind_s * 1000.0))
+            return horizon
+        return now
+
+    # ---- the Source interface ----
 
     def now_s(self) -> float:
         if not self.realtime:
             return self._last_t_s
-        self._sim_now()
-        return time.monotonic()
+        now = self._sim_now()
+        return self._clock0 + now
 
     def wait(self, timeout_s: float) -> None:
-        if self.realtime:
-            super().wait(timeout_s)
+        if not self.realtime:
+            return
+        if self._producer is not None and self._clock0 is not None:
+            self._more.clear()
+            if self._elapsed_s() > self._horizon_s():  # the clock waits for the simulation: so does the caller
+                self._more.wait(max(timeout_s, self._chunk_s))
+                return
+        super().wait(timeout_s)
 
     def read(self, timeout_s: float) -> list[Sample]:
         out: list[Sample] = []
         if self._closed or self.ended:
             return out
-        pending = self._pending
+        pending = self._pending  # the same deque for the source's life (merges are in place)
         if not self.realtime:
             while len(out) < self.BATCH:
                 if not pending or pending[0][0] > self._horizon_s():
@@ -144,27 +226,37 @@ class SimSource(Source):
             return out
         deadline = time.monotonic() + max(0.0, timeout_s)
         while True:
+            if self._producer_error is not None:
+                raise RuntimeError(f"{self.uri}: the simulation failed: {self._producer_error}") \
+                    from self._producer_error
             now = self._sim_now()
-            self._ready_until(now)
+            if self._producer is None:
+                self._ready_until(now)
             clock0 = self._clock0
-            while pending and pending[0][0] <= now and len(out) < self.BATCH:
-                sample = pending.popleft()[2]
-                out.append(Sample(clock0 + sample.t_s, sample.platform, sample.kind, sample.values, sample.counter,
-                                  sample.status))
-            if not pending and self._finished_generating:
-                self.ended = True
+            with self._lock:
+                while pending and pending[0][0] <= now and len(out) < self.BATCH:
+                    sample = pending.popleft()[2]
+                    out.append(Sample(clock0 + sample.t_s, sample.platform, sample.kind, sample.values,
+                                      sample.counter, sample.status))
+                if not pending and self._finished_generating:
+                    self.ended = True
+                due = pending[0][0] if pending and pending[0][0] <= self._horizon_s() else None
             if out or self.ended:
                 break
-            due = pending[0][0] if pending else self._generated_s
-            wait = min(deadline - time.monotonic(), due - self._sim_now())
-            if wait <= 0:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
                 break
-            time.sleep(wait)
+            # the next sample's arrival, or (the producer is behind) a short nap
+            time.sleep(min(remaining, 0.002 if due is None else max(0.0, due - self._elapsed_s())))
         self._counters["samples"] += len(out)
         return out
 
     def _close(self) -> None:
-        self._pending.clear()
+        self._stop.set()
+        if self._producer is not None:
+            self._producer.join(5.0)
+        with self._lock:
+            self._pending.clear()
 
 
 def open_sim_source(uri: str, robot: Robot, *, fast: bool = False, **opts: Any) -> SimSource:
@@ -186,7 +278,7 @@ def open_sim_source(uri: str, robot: Robot, *, fast: bool = False, **opts: Any) 
         raise SourceError(f"{uri!r}: missing FILE in sim:csv:FILE")
     if kind != "csv" and path:
         raise SourceError(f"{uri!r}: motion {kind!r} takes no argument (only sim:csv:FILE does)")
-    allowed = {"profile", "seed", "seconds", "still_s", "world_from_base"}
+    allowed = {"profile", "seed", "seconds", "still_s", "world_from_base", "ahead_s"}
     unknown = sorted(set(opts) - allowed)
     if unknown:
         raise SourceError(f"{uri!r}: unknown option {unknown[0]!r} for a simulated source "
