@@ -275,15 +275,40 @@ def test_realtime_driver_makes_a_last_frame_of_samples_after_the_last_tick():
     assert got[-1].t_s > got[-2].t_s and [f.seq for f in got] == list(range(len(got)))
 
 
+class StallingSource(ClockSource):
+    """Its read at ``stall_at_s`` takes 60 ms after collecting what was due (the reading thread
+    held up on a busy machine)."""
+
+    stall_at_s = 0.2
+
+    def read(self, timeout_s):
+        out = super().read(timeout_s)
+        if self.stall_at_s is not None and self.t >= self.stall_at_s:
+            self.stall_at_s = None
+            self.t += 0.060
+        return out
+
+
+def test_realtime_driver_reads_again_after_a_held_up_read_so_no_sensor_looks_stale():
+    a = FrameAssembler(ROBOT, rate_hz=100.0, max_age_ms=50.0)
+    got = list(frames(StallingSource(steady(100.0, 0.5), end_s=0.5), a))
+    assert max(float(np.max(f.age_ms)) for f in got[1:]) < 15.0  # the samples that came during the stall are in
+    assert all(f.state == ("ok",) * 4 for f in got[1:])
+    gaps = np.diff([f.t_s for f in got])
+    assert gaps.max() == pytest.approx(0.07, abs=1e-6)  # the late frame: the ticks missed are skipped
+
+
 def test_realtime_driver_skips_ticks_a_slow_consumer_missed():
     a = FrameAssembler(ROBOT, rate_hz=100.0)
     src = ClockSource(steady(100.0, 0.5), end_s=0.5)
-    times = []
+    times, ticks = [], []
     for f in frames(src, a):
         times.append(f.t_s)
+        ticks.append(f.tick)
         if len(times) == 10:
             src.t += 0.0351  # the consumer took 3.5 periods
     gaps = np.diff(times)
+    assert np.diff(ticks).tolist() == [1] * 10 + [3] + [1] * (len(ticks) - 12)  # the late frame has its tick, 2 skipped
     assert gaps[9] == pytest.approx(0.0351)  # one late frame as soon as the consumer is back ...
     assert gaps[10] == pytest.approx(0.0049)  # ... then the next tick of the original schedule,
     assert np.all(np.abs(np.delete(gaps, [9, 10]) - 0.01) < 1e-9)  # no burst of catch-up frames

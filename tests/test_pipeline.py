@@ -245,6 +245,48 @@ def test_a_slow_cycle_is_an_overrun_and_its_ticks_are_skipped_not_queued(tmp_pat
     assert np.min(t[2:] - t[:-2]) > period  # at most one frame a tick (ticks stay on their grid)
 
 
+def test_a_run_that_cannot_keep_up_says_so_in_the_status_line_summary_and_api_status(tmp_path, robot3):
+    """Overruns and skipped ticks are the machine's doing, not the sensors': the status line puts
+    "falling behind: N overruns, M ticks skipped" first, the summary and /api/status say so
+    (falling_behind), and the frames' sensors stay ok (each frame has the newest samples)."""
+    import io
+
+    from snakesense.cli.run import StatusLine, _summary
+    from snakesense.live.session import pipeline_status
+
+    csv = tmp_path / "angles.csv"
+    write_angles_csv(csv, 3, seconds=0.6)
+
+    def slow(result):
+        if result.frame.seq in (10, 20):
+            time.sleep(0.035)  # 3.5 periods
+
+    collect = Collect(slow)
+    with open_source(f"replay:{csv}", robot3) as source:
+        pipeline = Pipeline(robot3, source, rate_hz=100.0, outputs=[collect])
+        stats = pipeline.run(seconds=WAIT_S)
+        status = pipeline_status(pipeline, source)
+    assert stats.overruns >= 2 and stats.skipped >= 4 and stats.falling_behind()
+    assert status["falling_behind"] is True and status["overruns"] == stats.overruns
+    line = StatusLine(pipeline, io.StringIO(), tty=False).line(pipeline.last)
+    assert line.split("  ")[1] == f"falling behind: {stats.overruns} overruns, {stats.skipped} ticks skipped", line
+    assert all(r[0].state == ("ok",) * 4 for r in collect.results[1:])
+    out = io.StringIO()
+    _summary(out, "snakesense", pipeline, None)
+    assert f"falling behind: {stats.overruns} overruns, {stats.skipped} ticks skipped, 0 degraded frames" \
+        in out.getvalue()
+    assert not stats.falling_behind(time.monotonic() + 10.0)  # "falling behind" is about the last 5 s
+
+    with open_source(f"replay:{csv}", robot3, fast=True) as source:  # a run that kept up
+        pipeline = Pipeline(robot3, source, rate_hz=100.0)
+        pipeline.run(seconds=WAIT_S)
+        assert pipeline_status(pipeline, source)["falling_behind"] is False
+    out = io.StringIO()
+    _summary(out, "snakesense", pipeline, None)
+    assert "no overruns" in out.getvalue() and "falling behind" not in out.getvalue()
+    assert "falling behind" not in StatusLine(pipeline, io.StringIO(), tty=False).line(pipeline.last)
+
+
 def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp_path, robot3):
     robot_file = tmp_path / "robot.toml"
     robot_file.write_text(ROBOT_TOML.format(n=3))

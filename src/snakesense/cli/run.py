@@ -59,7 +59,9 @@ class StatusLine:
                  sensors,
                  f"G {_fmt(g[0], '.1f')} {_fmt(g[1], '.1f')} {_fmt(g[2], '.1f')} mm "
                  f"rpy {_fmt(r[0], '.1f')} {_fmt(r[1], '.1f')} {_fmt(r[2], '.1f')} deg"]
-        if stats.overruns or stats.skipped:
+        if stats.falling_behind():  # the machine, not the sensors (every frame has the newest samples): said first
+            parts.insert(1, f"falling behind: {stats.overruns} overruns, {stats.skipped} ticks skipped")
+        elif stats.overruns or stats.skipped:
             parts.append(f"overruns {stats.overruns} skipped {stats.skipped}")
         server = self.server
         if server is not None:
@@ -174,9 +176,10 @@ def _summary(out: TextIO, title: str, pipeline: Pipeline, recording: Any) -> Non
     s = pipeline.stats
     p50, p99 = s.latency_ms.percentiles()
     rate = s.mean_rate_hz()
+    behind = (f"falling behind: {s.overruns} overruns, {s.skipped} ticks skipped" if s.overruns or s.skipped
+              else "no overruns")
     text = (f"{title}: {s.frames} frames in {s.seconds:.1f} s ({_fmt(rate, '.1f')} Hz; {s.ended}), latency p50 "
-            f"{_fmt(p50, '.2f')} p99 {_fmt(p99, '.2f')} ms, {s.overruns} overruns, {s.skipped} ticks skipped, "
-            f"{s.degraded} degraded frames")
+            f"{_fmt(p50, '.2f')} p99 {_fmt(p99, '.2f')} ms, {behind}, {s.degraded} degraded frames")
     if recording is not None:
         text += f"; recorded {recording.rows} rows to {recording.directory}"
         if recording.skipped_missing:

@@ -38,6 +38,7 @@ from ..sources import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, Source, frames
 from .recorder import Recorder, new_recording_dir
 
 DEFAULT_RATE_HZ = 100.0
+FALLING_BEHIND_WINDOW_S = 5.0  # "falling behind" while an overrun or a skipped tick is this recent
 
 
 # ---- results and statistics ----
@@ -100,9 +101,9 @@ class PipelineStats:
     frames: int = 0
     degraded: int = 0          # frames with a stale or missing sensor
     overruns: int = 0          # cycles whose work took longer than a period
-    skipped: int = 0           # ticks the driver skipped (a slow cycle or source): ticks since the first
-                               # frame less frames, from frame times (one too many while a frame is late)
+    skipped: int = 0           # ticks the driver skipped (a slow cycle or source) since the first frame
     started_s: float = math.nan
+    behind_s: float = math.nan  # time.monotonic() of the latest overrun or skipped tick
     first_frame_s: float = math.nan  # time.monotonic() of the first and the last result
     last_frame_s: float = math.nan
     seconds: float = 0.0
@@ -110,6 +111,11 @@ class PipelineStats:
     latency_ms: Window = field(default_factory=Window)
     cycle_ms: Window = field(default_factory=Window)
     frame_times_s: Window = field(default_factory=lambda: Window(256))  # monotonic time of each frame
+
+    def falling_behind(self, now_s: float | None = None, window_s: float = FALLING_BEHIND_WINDOW_S) -> bool:
+        """Whether the machine did not keep up lately: an overrun or a skipped tick in the last window_s."""
+        now_s = time.monotonic() if now_s is None else now_s
+        return now_s - self.behind_s <= window_s  # False while behind_s is NaN
 
     def mean_rate_hz(self) -> float:
         """Frames per second from the first frame to the last."""
@@ -296,7 +302,7 @@ class Pipeline:
         start = time.monotonic()
         stats.started_s = start
         deadline = math.inf if seconds is None else start + seconds
-        first_t = math.nan
+        first_tick = None
         driver = frames(source, self.assembler)
         stats.ended = "source ended"
         try:
@@ -325,10 +331,13 @@ class Pipeline:
                 if stats.frames == 1:
                     stats.first_frame_s = ready
                 stats.last_frame_s = ready
-                if realtime:  # ticks on the driver's grid since the first frame, less the frames given
-                    if first_t != first_t:
-                        first_t = frame.t_s
-                    stats.skipped = max(0, round((frame.t_s - first_t) / period) + 1 - stats.frames)
+                if realtime:  # ticks of the driver since the first frame, less the frames given
+                    if first_tick is None:
+                        first_tick = frame.tick
+                    skipped = frame.tick - first_tick + 1 - stats.frames
+                    if skipped > stats.skipped:
+                        stats.behind_s = ready
+                        stats.skipped = skipped
                 if calibrating is not None:
                     self._calibration_step(frame)
                 if not self._commands.empty():
@@ -337,6 +346,7 @@ class Pipeline:
                 stats.cycle_ms.add(cycle_s * 1000.0)
                 if cycle_s > period:
                     stats.overruns += 1
+                    stats.behind_s = ready
                 if stop is not None and stop.is_set():
                     stats.ended = "stopped"
                     break

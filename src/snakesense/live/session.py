@@ -121,6 +121,7 @@ def pipeline_status(pipeline: Pipeline, source: Source) -> dict:
         "cycle_ms": {"p50": num(c50), "p99": num(c99)},
         "overruns": s.overruns,
         "skipped": s.skipped,
+        "falling_behind": s.falling_behind(),
         "recording": None if recorder is None else {"dir": str(recorder.directory.resolve()), "rows": recorder.rows},
     }
 

@@ -31,6 +31,7 @@ from .base import STATUS_CHECKSUM_ERRORS, STATUS_SENSOR_TIMEOUT, Sample, Source
 DEFAULT_MAX_AGE_MS = 50.0
 STATES = ("ok", "stale", "missing")
 _RATE_WINDOW_S = 0.5  # sample rates are counted over the last 0.5 .. 1 s
+_MAX_REREADS = 3  # reads again when a read took over half a period (frames driver)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +69,8 @@ class Frame:
     status     (n+1,) uint8 latest status flags per sensor (sources.STATUS_*)
     degraded   True when any sensor is not "ok"
     sensors    a SensorSummary per sensor
+    tick       the tick of the frames driver it was built at (0, 1, ...: ticks skipped leave gaps);
+               seq when built by hand
     """
 
     t_s: float
@@ -79,6 +82,7 @@ class Frame:
     status: np.ndarray
     degraded: bool
     sensors: tuple[SensorSummary, ...]
+    tick: int = 0
 
 
 class FrameAssembler:
@@ -157,8 +161,9 @@ class FrameAssembler:
         for s in samples:
             self.add(s)
 
-    def frame(self, t_s: float) -> Frame:
-        """The frame at time ``t_s`` (on the source's clock) from what was added so far."""
+    def frame(self, t_s: float, tick: int | None = None) -> Frame:
+        """The frame at time ``t_s`` (on the source's clock) from what was added so far; ``tick``:
+        the driver's tick number (default: seq)."""
         euler = self._orientation[:, :3].copy()
         q = self._is_quaternion
         if q.any():
@@ -174,7 +179,7 @@ class FrameAssembler:
                             state, age_ms.tolist(), self.samples.tolist(), rate, drops.tolist(),
                             self.duplicates.tolist(), self.checksum_flagged.tolist(), status.tolist())))
         frame = Frame(float(t_s), self.seq, euler, age_ms, state, drops, status,
-                      any(st != "ok" for st in state), sensors)
+                      any(st != "ok" for st in state), sensors, self.seq if tick is None else tick)
         self.seq += 1
         return frame
 
@@ -197,8 +202,9 @@ def frames(source: Source, assembler: FrameAssembler) -> Iterator[Frame]:
     A live source (or a real-time replay) ticks on its clock (``source.now_s()``): the
     driver waits (``source.wait``) until the next tick, at most one period, then takes what
     arrived with ``source.read(0)``, so it wakes once per tick, not once per sample (the
-    samples' t_s are their arrival times all the same); ticks missed while the consumer was
-    slow are skipped, not caught up. A frame's t_s is the time it was built. The first tick is
+    samples' t_s are their arrival times all the same); a read held up for more than half a
+    period (a busy machine) is followed by another (up to 3), so that a frame holds what
+    arrived by its time; ticks missed while the consumer was slow are skipped, not caught up. A frame's t_s is the time it was built. The first tick is
     the clock's start (a replay's first sample is a frame of its own), and samples that come
     after the last tick of a source that ends make a last frame: a replay's every sample is in
     some frame. A fast replay ticks on the recording's clock: ticks t0 + k * period (k = 0, 1,
@@ -220,24 +226,34 @@ def frames(source: Source, assembler: FrameAssembler) -> Iterator[Frame]:
                 first = source.read(0.0)
                 assembler.add_many(first)
                 now = source.now_s()
-                next_tick = now + period
+                next_tick, tick = now + period, 1
                 if first:
-                    yield assembler.frame(now)
+                    yield assembler.frame(now, 0)
                 continue
             source.wait(max(0.0, min(next_tick - now, period)))  # then all that arrived: one wake-up a tick
-            samples = source.read(0.0)
-            if samples:
-                assembler.add_many(samples)
-                added = True
-            now = source.now_s()
+            before = source.now_s()
+            for _ in range(_MAX_REREADS + 1):
+                samples = source.read(0.0)
+                if samples:
+                    assembler.add_many(samples)
+                    added = True
+                now = source.now_s()
+                if now - before <= 0.5 * period:
+                    break
+                # the read, or the thread after it, was held up (a busy machine): what came meanwhile is
+                # taken too, so that the frame is as fresh as its time and no sensor looks stale for it
+                before = now
             if now >= next_tick:
-                yield assembler.frame(now)
+                yield assembler.frame(now, tick)
                 added = False
                 next_tick += period
+                tick += 1
                 if next_tick <= now:  # the consumer was slow: skip the ticks missed
-                    next_tick += (math.floor((now - next_tick) / period) + 1) * period
+                    missed = math.floor((now - next_tick) / period) + 1
+                    next_tick += missed * period
+                    tick += missed
         if added and not source.closed:  # the source ended between ticks: its last samples are a frame too
-            yield assembler.frame(source.now_s())
+            yield assembler.frame(source.now_s(), tick)
         return
     t0 = None
     k = 0  # the next tick is t0 + k * period: the first is t0 itself (the first sample is a frame of its own)
@@ -247,10 +263,10 @@ def frames(source: Source, assembler: FrameAssembler) -> Iterator[Frame]:
             if t0 is None:
                 t0 = s.t_s
             while s.t_s > t0 + k * period:
-                yield assembler.frame(t0 + k * period)
+                yield assembler.frame(t0 + k * period, k)
                 k += 1
                 added = False
             assembler.add(s)
             added = True
     if added and t0 is not None:
-        yield assembler.frame(t0 + k * period)
+        yield assembler.frame(t0 + k * period, k)
