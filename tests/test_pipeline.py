@@ -169,6 +169,29 @@ def test_frames_come_out_at_the_set_rate_from_a_realtime_replay(tmp_path, robot3
         np.testing.assert_allclose(g, robot3.shape(frame.euler_deg).g_xyz_mm, atol=1e-9)
 
 
+@pytest.mark.parametrize("fast", [False, True], ids=["realtime", "fast"])
+def test_run_s_is_the_time_since_the_run_started(tmp_path, robot3, fast):
+    """Each result's run_s is its frame's time less the run's start on the source's clock (the
+    replay's first row at 1000 s): what the viewer shows, rather than the source's clock."""
+    csv = tmp_path / "angles.csv"
+    t_s = write_angles_csv(csv, 3, seconds=0.3, t0_s=1000.0)
+    got = []
+
+    class Keep:
+        def on_result(self, result):
+            got.append((result.frame.t_s, result.run_s))
+
+        def close(self):
+            pass
+
+    with open_source(f"replay:{csv}", robot3, fast=fast) as source:
+        Pipeline(robot3, source, rate_hz=100.0, outputs=[Keep()]).run(seconds=WAIT_S)
+    assert len(got) >= 20
+    assert got[0][1] == pytest.approx(0.0, abs=1e-3) and got[0][0] == pytest.approx(t_s[0], abs=1e-3)
+    for t, run_s in got:
+        assert run_s == pytest.approx(t - 1000.0, abs=1e-3)
+
+
 def test_a_sensor_that_stops_is_reported_stale_within_max_age_and_the_run_goes_on(tmp_path, robot3):
     log = tmp_path / "stops.log"
     silent_from_s, max_age_ms, rate_hz = 0.8, 50.0, 100.0

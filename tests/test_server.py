@@ -62,7 +62,7 @@ class Frames:
             self.assembler.add(Sample(self.t_s - 0.002, p, "euler", a, None, 0))
         frame = self.assembler.frame(self.t_s)
         self.estimator.estimate(frame, self.shape)
-        return Result(frame, self.shape, 0.5, time.monotonic())
+        return Result(frame, self.shape, 0.5, time.monotonic(), False, run_s=self.t_s - 10.0)  # the run started at 10 s
 
 
 @pytest.fixture
@@ -137,10 +137,11 @@ def test_api_frame_is_503_before_the_first_frame_then_the_latest(server, robot):
     status, headers, body = get(server.base_url + "api/frame")
     assert status == 200 and headers["Cache-Control"] == "no-store"
     doc = strict_json(body)
-    assert set(doc) == {"t_s", "seq", "joints_deg", "platforms", "g", "sensors", "latency_ms", "degraded", "paused",
-                        "recording"}
+    assert set(doc) == {"t_s", "run_s", "seq", "joints_deg", "platforms", "g", "sensors", "latency_ms", "degraded",
+                        "paused", "recording"}
     shape = result.shape
     assert doc["seq"] == 2 and doc["t_s"] == pytest.approx(result.frame.t_s, abs=1e-6)
+    assert doc["run_s"] == pytest.approx(result.run_s, abs=1e-6) and doc["run_s"] < 1.0 < doc["t_s"]
     assert np.allclose(doc["joints_deg"], shape.joint_deg, atol=1e-6) and len(doc["joints_deg"]) == 3
     assert len(doc["platforms"]) == 3
     assert np.allclose([p["xyz_mm"] for p in doc["platforms"]], shape.platform_xyz_mm, atol=1e-6)

@@ -55,6 +55,8 @@ class Result:
     ready_s      time.monotonic() when the result was ready (outputs add their own delay)
     recording    whether a Recorder is attached
     calibration  while a live calibration collects frames, its progress (state, done_s, total_s)
+    run_s        seconds since the run started, on the source's clock (the frame's t_s less the
+                 source's time when the pipeline started; for a fast replay, its first frame's)
     """
 
     frame: Frame
@@ -63,6 +65,7 @@ class Result:
     ready_s: float
     recording: bool = False
     calibration: dict | None = None
+    run_s: float = math.nan
 
 
 class Window:
@@ -301,6 +304,7 @@ class Pipeline:
         shape, outputs = self._shape, self.outputs
         start = time.monotonic()
         stats.started_s = start
+        run_t0 = source.now_s() if realtime else math.nan  # the run's start on the source's clock
         deadline = math.inf if seconds is None else start + seconds
         first_tick = None
         driver = frames(source, self.assembler)
@@ -316,9 +320,11 @@ class Pipeline:
                 else:
                     latency_ms = (time.perf_counter() - t0) * 1000.0 if newest_age_ms == newest_age_ms else math.nan
                 ready = time.monotonic()
+                if run_t0 != run_t0:  # a fast replay (or a live source whose clock had not started)
+                    run_t0 = frame.t_s
                 calibrating = self.calibrating
                 result = Result(frame, shape, latency_ms, ready, self.recorder is not None,
-                                None if calibrating is None else calibrating[0].progress)
+                                None if calibrating is None else calibrating[0].progress, frame.t_s - run_t0)
                 self.last = result
                 for output in outputs:
                     output.on_result(result)

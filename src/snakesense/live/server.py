@@ -74,6 +74,7 @@ def frame_message(result: Result, paused: bool = False) -> dict:
     age = np.round(frame.age_ms, 6).tolist()
     return {
         "t_s": round(frame.t_s, 6),
+        "run_s": round(result.run_s, 6),
         "seq": frame.seq,
         "joints_deg": np.round(shape.joint_deg, 6).tolist(),
         "platforms": [{"xyz_mm": p, "rpy_deg": r} for p, r in zip(xyz[:-1], rpy[:-1])],
@@ -107,19 +108,19 @@ class FrameEncoder:
     def __init__(self, modules: int):
         n, b = modules, modules + 1
         self.modules = n
-        # the numbers in template order: t_s, joints, poses of P1..Pn and G, then ages, twists, latency
-        self._values = np.empty((1, 1 + 2 * n + 6 * b + b + n + 1))
-        self._joints = self._values[0, 1:1 + 2 * n]
-        poses = self._values[0, 1 + 2 * n:1 + 2 * n + 6 * b].reshape(b, 6)
+        # the numbers in template order: t_s, run_s, joints, poses of P1..Pn and G, then ages, twists, latency
+        self._values = np.empty((1, 2 + 2 * n + 6 * b + b + n + 1))
+        self._joints = self._values[0, 2:2 + 2 * n]
+        poses = self._values[0, 2 + 2 * n:2 + 2 * n + 6 * b].reshape(b, 6)
         self._xyz, self._rpy = poses[:, :3], poses[:, 3:]
-        start = 1 + 2 * n + 6 * b
+        start = 2 + 2 * n + 6 * b
         self._age = self._values[0, start:start + b]
         self._twist = self._values[0, start + b:start + b + n]
         self._numbers_before_sensors = start
         pose = '{"xyz_mm":[%b,%b,%b],"rpy_deg":[%b,%b,%b]}'
         sensors = ['{"platform":0,"age_ms":%b,"status":%b,"twist_deg":null}'] + [
             f'{{"platform":{i},"age_ms":%b,"status":%b,"twist_deg":%b}}' for i in range(1, b)]
-        self._template = ('{"t_s":%b,"seq":%d,"joints_deg":[' + ",".join(["[%b,%b]"] * n) + '],"platforms":['
+        self._template = ('{"t_s":%b,"run_s":%b,"seq":%d,"joints_deg":[' + ",".join(["[%b,%b]"] * n) + '],"platforms":['
                           + ",".join([pose] * n) + '],"g":' + pose + ',"sensors":[' + ",".join(sensors)
                           + '],"latency_ms":%b,"degraded":%b,"paused":%b,"recording":%b}').encode()
 
@@ -128,6 +129,7 @@ class FrameEncoder:
         frame, shape = result.frame, result.shape
         v = self._values
         v[0, 0] = frame.t_s
+        v[0, 1] = result.run_s
         self._joints[:] = shape.joint_deg.reshape(-1)
         self._xyz[:] = shape.xyz_mm
         self._rpy[:] = shape.rpy_deg
@@ -140,7 +142,7 @@ class FrameEncoder:
                 .replace(b"inf", b"null")
         fields = line.split(b",")
         k = self._numbers_before_sensors
-        args: list[Any] = [fields[0], frame.seq, *fields[1:k]]
+        args: list[Any] = [fields[0], fields[1], frame.seq, *fields[2:k]]
         ages, twists = fields[k:k + self.modules + 1], fields[k + self.modules + 1:-1]
         status = self._STATUS
         args += (ages[0], status[frame.state[0]])

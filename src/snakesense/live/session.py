@@ -114,6 +114,7 @@ def pipeline_status(pipeline: Pipeline, source: Source) -> dict:
         "source": source.uri,
         "source_ended": bool(source.ended),
         "source_counters": {k: int(v) for k, v in source.counters.items()},
+        "run_s": num(time.monotonic() - s.started_s),
         "frames": s.frames,
         "degraded_frames": s.degraded,
         "rate_hz": num(s.rate_hz()),
