@@ -110,7 +110,8 @@ function makeFrame() {
     g.rpy_deg = [null, null, null];
   }
   return {
-    t_s: r6(t_s), seq: seq++, joints_deg, platforms, g, sensors,
+    // t_s on a source clock that did not start at 0 (like time.monotonic()); run_s since the start
+    t_s: r6(5000 + t_s), run_s: r6(t_s), seq: seq++, joints_deg, platforms, g, sensors,
     latency_ms: r6(0.2 + 0.1 * rand()), degraded: sensors.some((s) => s.status !== "ok"), paused, recording,
   };
 }

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { age, calibrateText, calibrationProgressText, DASH, fixed, healthCounts, namesNotOk, replyText, sensorRowState } from "./format";
+import { age, calibrateText, calibrationProgressText, DASH, fixed, healthCounts, namesNotOk, replyText, runTime, sensorRowState } from "./format";
 import type { SensorHealth } from "./protocol";
 
 const sensor = (platform: number, status: SensorHealth["status"], twist_deg: number | null, age_ms: number | null = 3): SensorHealth => ({ platform, status, twist_deg, age_ms });
@@ -12,6 +12,15 @@ describe("format", () => {
     expect(fixed(-0.006, 2)).toBe("-0.01");
     expect(fixed(null, 1)).toBe(DASH);
     expect(fixed(NaN, 1)).toBe(DASH);
+  });
+
+  it("runTime: seconds since the run started, then m:ss, then h:mm:ss", () => {
+    expect(runTime(0)).toBe("0.0 s");
+    expect(runTime(12.34)).toBe("12.3 s");
+    expect(runTime(844.2)).toBe("14:04");
+    expect(runTime(3723.9)).toBe("1:02:03");
+    expect(runTime(null)).toBe(DASH);
+    expect(runTime(-1)).toBe(DASH);
   });
 
   it("age: ms below a second, then seconds and minutes", () => {

@@ -19,6 +19,15 @@ export function age(ms: number | null): string {
   return `${Math.round(ms / 60_000)} min`;
 }
 
+/** Time since the run started: "12.3 s", then "14:04", then "1:02:03"; DASH when unknown. */
+export function runTime(s: number | null | undefined): string {
+  if (s === null || s === undefined || !Number.isFinite(s) || s < 0) return DASH;
+  if (s < 60) return `${s.toFixed(1)} s`;
+  const whole = Math.floor(s), sec = whole % 60, min = Math.floor(whole / 60) % 60, h = Math.floor(whole / 3600);
+  const ss = String(sec).padStart(2, "0");
+  return h > 0 ? `${h}:${String(min).padStart(2, "0")}:${ss}` : `${min}:${ss}`;
+}
+
 export type RowState = "ok" | "stale" | "missing" | "twist";
 
 /**

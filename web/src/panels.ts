@@ -3,7 +3,7 @@
 // cells whose text changed. The G pose element carries the shown frame at full precision in
 // data attributes (data-seq, data-t-s, data-g-x-mm, ...) for tools and the end-to-end test.
 
-import { age, DASH, fixed, healthCounts, sensorRowState, type HealthCounts, type RowState } from "./format";
+import { age, DASH, fixed, healthCounts, runTime, sensorRowState, type HealthCounts, type RowState } from "./format";
 import type { Frame, RobotInfo } from "./protocol";
 import type { LinkState } from "./connection";
 
@@ -126,6 +126,7 @@ export class Panels {
     d.seq = String(frame.seq);
     d.paused = String(paused);
     d.tS = String(frame.t_s);
+    d.runS = frame.run_s === null ? "" : String(frame.run_s);
     d.gXMm = String(g.xyz_mm[0]);
     d.gYMm = String(g.xyz_mm[1]);
     d.gZMm = String(g.xyz_mm[2]);
@@ -141,7 +142,9 @@ export class Panels {
     if (paused) flags.push("paused");
     if (frame.recording) flags.push("recording");
     if (frame.degraded) flags.push("degraded");
-    this.flags.textContent = `t ${fixed(frame.t_s, 2)} s \u00b7 seq ${frame.seq}${flags.length ? " \u00b7 " + flags.join(" \u00b7 ") : ""}`;
+    // the time since the run started (an older server sends only t_s, the source's clock)
+    const time = frame.run_s === null ? `t ${fixed(frame.t_s, 2)} s` : `run ${runTime(frame.run_s)}`;
+    this.flags.textContent = `${time} \u00b7 seq ${frame.seq}${flags.length ? " \u00b7 " + flags.join(" \u00b7 ") : ""}`;
     this.flags.className = frame.degraded ? "flags degraded" : "flags";
 
     const joints = this.joints, platforms = this.platforms, sensors = this.sensors;

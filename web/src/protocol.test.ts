@@ -58,13 +58,17 @@ describe("parseFrame", () => {
     expect(f.sensors[2].age_ms).toBeNull();
   });
 
-  it("fills the optional flags and latency when absent", () => {
+  it("fills the optional flags, latency and run time when absent", () => {
     const j = frameJson();
     delete j.paused;
     delete j.recording;
     delete j.latency_ms;
+    delete j.run_s; // a server from before run_s
     const f = parseFrame(j, 2);
-    expect([f.paused, f.recording, f.latency_ms]).toEqual([false, false, null]);
+    expect([f.paused, f.recording, f.latency_ms, f.run_s]).toEqual([false, false, null, null]);
+    expect(checkFrame(frameJson(), 2).run_s).toBe(1.23);
+    expect(parseFrame(frameJson(), 2).run_s).toBe(1.23);
+    expect(errorOf(() => parseFrame({ ...frameJson(), run_s: "1" }, 2))).toBe('run_s: expected a finite number, got "1"');
   });
 
   it("refuses frames of another size or with wrong types, naming the field", () => {

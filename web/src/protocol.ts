@@ -46,7 +46,8 @@ export interface SensorHealth {
  * (null in the JSON); the pipeline masks a missing sensor's joints and every pose above it.
  */
 export interface Frame {
-  t_s: number;
+  t_s: number; // on the source's clock (a replay's timestamps, the machine's monotonic clock live)
+  run_s: number | null; // seconds since the run started (null from a server that does not send it)
   seq: number;
   joints_deg: [number, number][]; // [theta_x, theta_y] per joint 1..n
   platforms: Pose[]; // P1..Pn
@@ -206,7 +207,7 @@ const STATUSES: readonly string[] = ["ok", "stale", "missing"];
 
 /**
  * A frame (GET /api/frame or a /ws message) of a robot with `modules` modules, checked and
- * normalised in place (null numbers -> NaN, absent flags -> false, absent ages -> null).
+ * normalised in place (null numbers -> NaN, absent flags -> false, absent ages and run_s -> null).
  * The check of every message runs without building strings (frameIsValid); only a bad
  * frame is walked again by checkFrame to name the field at fault.
  */
@@ -219,6 +220,7 @@ export function parseFrame(json: unknown, modules: number): Frame {
 export function checkFrame(json: unknown, modules: number): Frame {
   const o = object(json, "frame");
   num(field(o, "t_s", ""), "t_s");
+  o.run_s = numOrNull(o.run_s, "run_s");
   int(field(o, "seq", ""), "seq", 0);
   const joints = array(field(o, "joints_deg", ""), "joints_deg", modules);
   for (let j = 0; j < modules; j++) numbersOrNaN(joints[j], `joints_deg[${j}]`, 2);
@@ -286,7 +288,7 @@ function fixFlag(o: Obj, key: string): boolean {
 export function frameIsValid(json: unknown, modules: number): boolean {
   if (!isObj(json)) return false;
   const o = json;
-  if (!isFiniteNum(o.t_s) || !Number.isInteger(o.seq) || (o.seq as number) < 0) return false;
+  if (!isFiniteNum(o.t_s) || !fixNumOrNull(o, "run_s") || !Number.isInteger(o.seq) || (o.seq as number) < 0) return false;
   const joints = o.joints_deg, platforms = o.platforms, sensors = o.sensors;
   if (!Array.isArray(joints) || joints.length !== modules) return false;
   for (let j = 0; j < modules; j++) if (!fixNumbers(joints[j], 2)) return false;

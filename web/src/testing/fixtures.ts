@@ -21,7 +21,8 @@ export const ROBOT = {
 
 export function frameJson(seq = 7): Record<string, unknown> {
   return {
-    t_s: 1.23,
+    t_s: 8431.23,
+    run_s: 1.23,
     seq,
     joints_deg: [[1.5, -2.25], [0, 3]],
     platforms: [
