@@ -5,7 +5,13 @@ The node script opens the page, waits for live frames, presses Calibrate (the se
 is shown), pauses, reads the G pose the page shows (data attributes at full precision) and
 compares it with GET /api/frame of the same seq (within 0.01 mm), saves a screenshot to
 build/e2e/, resumes; one test restarts the server under the page (it must reconnect by
-itself), the other binds a non-local address (the page must pass its token on).
+itself), one binds a non-local address (the page must pass its token on). Chromium runs with
+--disable-gpu (WebGL on SwiftShader): the 3D pane must never be blank (it says what it waits
+for while /api/robot is held back, then the page's screenshot of it has drawn pixels; a lost
+WebGL context is said and drawn again while paused), G and all it can reach must stay in view,
+the time shown must be the run's. Two tests run `snakesense demo` (10 modules): with WebGL
+(build/e2e/demo.png) and in a Chromium that cannot start WebGL (the pane says why, the
+numbers update).
 
 Needs the built viewer (web/ -> src/snakesense/live/static/, `make web`) and web/node_modules
 (`npm ci` in web/). Skipped only when Chromium is not installed (CI installs it).
@@ -75,11 +81,13 @@ def long_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 class RunProcess:
-    """`snakesense run ROBOT --source replay:FILE` in real time, on a given or a free port."""
+    """`snakesense run ROBOT --source replay:FILE` in real time (recording None: `snakesense demo`),
+    on a given or a free port."""
 
-    def __init__(self, run_cmd: list[str], recording: Path, cwd: Path, host: str = "127.0.0.1", port: int = 0):
-        cmd = [*run_cmd, str(ROBOT), "--source", f"replay:{recording}",
-               "--host", host, "--port", str(port), "--quiet"]
+    def __init__(self, run_cmd: list[str], recording: Path | None, cwd: Path, host: str = "127.0.0.1", port: int = 0):
+        what = [*run_cmd, str(ROBOT), "--source", f"replay:{recording}"] if recording is not None else \
+            [sys.executable, "-m", "snakesense", "demo"]
+        cmd = [*what, "--host", host, "--port", str(port), "--quiet"]
         # cwd: where the viewer's Record button makes its recordings
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd)
         self.output: list[str] = []
@@ -159,12 +167,18 @@ def test_viewer_shows_the_servers_frames_and_reconnects(node: str, run_cmd: list
 
     try:
         screenshot = SCREENSHOTS / "viewer.png"
-        result = run_e2e(node, server.url, "--screenshot", str(screenshot), "--restart", on_restart=restart)
+        result = run_e2e(node, server.url, "--screenshot", str(screenshot), "--restart", "--slow-robot-ms", "1500",
+                         on_restart=restart)
     finally:
         for s in servers:
             s.stop()
     names = [c["name"] for c in result["checks"]]
     assert "reconnected by itself after the server restarted" in names
+    # the 3D pane under --disable-gpu: a message before the robot, then drawn pixels; a lost context said and redrawn
+    assert {"before the robot comes, the 3D pane says what it waits for", "a lost WebGL context is said in the pane",
+            "restored while paused, the 3D pane is drawn again"} <= set(names)
+    assert result["early"]["status"].startswith("waiting for the robot") and result["ink"]["fraction"] > 0.01
+    assert result["reach"]["ok"] and result["time"]["flags"].startswith("run ")
     g = result["g"]
     assert g["max_diff_mm"] <= 0.01 and g["max_diff_deg"] <= 0.01
     # the robot of python-n4.toml: G is about 4 * 50 + 40 mm from P0 and moves
@@ -189,3 +203,31 @@ def test_viewer_passes_the_token_on_a_non_local_bind(node: str, run_cmd: list[st
     finally:
         server.stop()
     assert any(c["name"] == "the page passes its token on to /api and /ws" for c in result["checks"])
+
+
+def test_the_demo_in_the_viewer_stays_in_view_and_shows_the_runs_time(node: str, run_cmd: list[str],
+                                                                       tmp_path: Path) -> None:
+    """`snakesense demo` (10 modules, random motion): G and everything it can reach stay in the
+    default view while it moves (5 s of G), the time shown is since the run started although the
+    frames' t_s is the machine's monotonic clock; the screenshot is build/e2e/demo.png."""
+    server = RunProcess(run_cmd, None, tmp_path)
+    try:
+        result = run_e2e(node, server.url, "--watch-s", "5", "--screenshot", str(SCREENSHOTS / "demo.png"))
+    finally:
+        server.stop()
+    reach, time_shown = result["reach"], result["time"]
+    assert reach["ok"] and reach["g_samples"] >= 20 and reach["reach_mm"] == pytest.approx(630.0)
+    assert time_shown["run_s"] < 90.0 < time_shown["t_s"] or time_shown["run_s"] < time_shown["t_s"] - 1.0
+    assert re.match(r"run \d+\.\d s · seq \d+", time_shown["flags"]), time_shown
+
+
+def test_without_webgl_the_pane_says_why_and_the_numbers_update(node: str, run_cmd: list[str], tmp_path: Path) -> None:
+    """A Chromium that cannot start WebGL at all (--disable-gpu --disable-software-rasterizer):
+    the 3D pane says so and why, and the numbers beside it still update."""
+    server = RunProcess(run_cmd, None, tmp_path)
+    try:
+        result = run_e2e(node, server.url, "--no-webgl", "--screenshot", str(SCREENSHOTS / "demo-no-webgl.png"))
+    finally:
+        server.stop()
+    names = [c["name"] for c in result["checks"]]
+    assert "without WebGL the 3D pane says why" in names and "without WebGL the numbers still update" in names

@@ -26,13 +26,16 @@ export const CHROMIUM_ARGS = [
   "--enable-unsafe-swiftshader",
 ];
 
-/** Open a browser context; close() also deletes its profile. */
-export async function openBrowser({ width = 1400, height = 860 } = {}) {
+// A browser that cannot start WebGL at all: no GPU and no software rasteriser either.
+export const NO_WEBGL_ARGS = CHROMIUM_ARGS.filter((a) => !/swiftshader/.test(a)).concat(["--disable-software-rasterizer"]);
+
+/** Open a browser context (webgl false: one that cannot start WebGL); close() also deletes its profile. */
+export async function openBrowser({ width = 1400, height = 860, webgl = true } = {}) {
   const profile = mkdtempSync(join(tmpdir(), "snakesense-chromium-"));
   const context = await chromium.launchPersistentContext(profile, {
     executablePath: CHROMIUM,
     headless: true,
-    args: CHROMIUM_ARGS,
+    args: webgl ? CHROMIUM_ARGS : NO_WEBGL_ARGS,
     viewport: { width, height },
     deviceScaleFactor: 1,
   });

@@ -17,6 +17,13 @@
 //    URL's token (?token=...), so that the page works on a non-local bind;
 // 7. --restart: prints "RESTART", waits for "RESTARTED" on stdin (the caller restarts the
 //    server), then checks that the page reconnected by itself and shows the new run's frames.
+// The 3D pane (Chromium runs with --disable-gpu: WebGL on SwiftShader, e2e/browser.mjs) is
+// never left blank: --slow-robot-ms delays /api/robot and the pane must say what it waits
+// for before the robot comes; once live, pixels of the page's own screenshot of the pane must
+// show the drawing, G and everything it can reach must be in view (--watch-s: G over that many
+// seconds), the time shown must be the run's (run_s); a lost WebGL context must be said in the
+// pane and drawn again when restored (while paused). --no-webgl: Chromium cannot start WebGL
+// at all: the pane must say why and the numbers must still update.
 // The last line of stdout is "RESULT " + JSON. Exit status 0 = all checks passed.
 
 import { mkdirSync } from "node:fs";
@@ -24,6 +31,7 @@ import { dirname } from "node:path";
 import { createInterface } from "node:readline";
 import { parseArgs } from "node:util";
 import { openBrowser } from "./browser.mjs";
+import { paneInk, reachInView } from "./pane.mjs";
 
 const { values: opt } = parseArgs({
   options: {
@@ -33,6 +41,9 @@ const { values: opt } = parseArgs({
     restart: { type: "boolean", default: false },
     "expect-token": { type: "boolean", default: false },
     "timeout-s": { type: "string", default: "60" },
+    "slow-robot-ms": { type: "string", default: "0" },
+    "watch-s": { type: "string", default: "1" },
+    "no-webgl": { type: "boolean", default: false },
     width: { type: "string", default: "1400" },
     height: { type: "string", default: "860" },
   },
@@ -107,7 +118,8 @@ async function measure(page, seconds) {
 }
 
 async function main() {
-  const browser = await openBrowser({ width: Number(opt.width), height: Number(opt.height) });
+  const webgl = !opt["no-webgl"];
+  const browser = await openBrowser({ width: Number(opt.width), height: Number(opt.height), webgl });
   const errors = [];
   let pausedByUs = false;
   const page = browser.context.pages()[0] ?? (await browser.context.newPage());
@@ -117,19 +129,53 @@ async function main() {
     page.on("request", (r) => /\/api\//.test(new URL(r.url()).pathname) && calls.push(r.url()));
     page.on("websocket", (ws) => calls.push(ws.url()));
     page.on("console", (m) => {
-      if (m.type() === "error" && !/Failed to load resource|WebSocket connection to/.test(m.text())) errors.push(`console: ${m.text()}`);
+      const expected = /Failed to load resource|WebSocket connection to/.test(m.text()) || (!webgl && /THREE\.WebGLRenderer: .*WebGL context/.test(m.text()));
+      if (m.type() === "error" && !expected) errors.push(`console: ${m.text()}`);
     });
-    await page.goto(opt.url, { timeout: TIMEOUT_MS });
+    const slowMs = Number(opt["slow-robot-ms"]);
+    if (slowMs > 0) await page.route(/\/api\/robot/, (route) => setTimeout(() => route.continue().catch(() => {}), slowMs));
+    await page.goto(opt.url, { timeout: TIMEOUT_MS, waitUntil: "domcontentloaded" });
+    if (slowMs > 0) {
+      // the robot is not there yet: the pane must say what it waits for (an empty pane says nothing)
+      const early = await page.evaluate(() => {
+        const st = document.getElementById("view-status"), er = document.getElementById("view-error");
+        const shown = (e) => e !== null && !e.hidden && e.getClientRects().length > 0 && (e.textContent ?? "").trim() !== "";
+        return { status: shown(st) ? st.textContent : null, error: shown(er) ? er.textContent : null, link: document.body.dataset.link };
+      });
+      early.ink = await paneInk(page);
+      result.early = early;
+      check("before the robot comes, the 3D pane says what it waits for", early.status !== null || early.error !== null, early);
+    }
     await page.waitForFunction(() => document.body.dataset.link === "live", null, { timeout: TIMEOUT_MS });
     check("page connected", true, { link: "live" });
-    check("WebGL available", (await page.evaluate(() => document.body.dataset.webgl)) === "ok");
     await waitSeqAdvance(page, 5, "live frames (data-seq advances)");
-    const drawn = await page.evaluate(() => {
-      const s = window.snakesenseViewer.stats;
-      return { renders: s.frames, calls: s.lastDrawCalls, triangles: s.lastTriangles, lines: s.lastLines, renderer: document.body.dataset.renderer };
-    });
-    // discs + joints (2 instanced meshes), G, axes, backbone, trail, grid, world axes
-    check("the 3D view draws the robot", drawn.renders > 1 && drawn.calls >= 7 && drawn.triangles > 100 && drawn.lines > 10, drawn);
+    if (webgl) {
+      check("WebGL available", (await page.evaluate(() => document.body.dataset.webgl)) === "ok");
+      await page.waitForFunction(() => document.body.dataset.view === "robot", null, { timeout: TIMEOUT_MS });
+      const drawn = await page.evaluate(() => {
+        const s = window.snakesenseViewer.stats;
+        return { renders: s.frames, calls: s.lastDrawCalls, triangles: s.lastTriangles, lines: s.lastLines, renderer: document.body.dataset.renderer };
+      });
+      // discs + joints (2 instanced meshes), G, axes, backbone, trail, grid, world axes
+      check("the 3D view draws the robot", drawn.renders > 1 && drawn.calls >= 7 && drawn.triangles > 100 && drawn.lines > 10, drawn);
+      const ink = await paneInk(page);
+      result.ink = ink;
+      check("the 3D pane is not empty (pixels of the page's screenshot), with no message over it", ink.fraction > 0.01 && ink.fraction < 0.5 && ink.status === null, ink);
+      result.reach = await reachInView(page, Number(opt["watch-s"]));
+      check("G and everything it can reach are in view", result.reach.ok, result.reach);
+    } else {
+      const pane = await page.evaluate(() => ({ webgl: document.body.dataset.webgl, error: document.getElementById("view-error").hidden ? null : document.getElementById("view-error").textContent, status: document.getElementById("view-status").hidden ? null : document.getElementById("view-status").textContent }));
+      result.pane = pane;
+      check("without WebGL the 3D pane says why", pane.webgl === "failed" && /could not start WebGL/.test(pane.error ?? "") && pane.status === null, pane);
+      const a = await readG(page);
+      await waitSeqAdvance(page, 10, "without WebGL: frames still come");
+      const b = await readG(page);
+      const numbers = await page.$$eval("#g-x, #g-y, #g-z", (es) => es.map((e) => e.textContent));
+      check("without WebGL the numbers still update", b.seq > a.seq && numbers.every((t) => /^-?\d+\.\d\d$/.test(t ?? "")), { from: a.seq, to: b.seq, numbers });
+    }
+    const time = await page.evaluate(() => ({ flags: document.getElementById("flags").textContent, run_s: Number(document.getElementById("g-pose").dataset.runS), t_s: Number(document.getElementById("g-pose").dataset.tS) }));
+    result.time = time;
+    check("the time shown is the run's (run_s), not the source's clock", /^run \d/.test(time.flags ?? "") && time.run_s >= 0 && time.run_s < 600, time);
 
     if (Number(opt["perf-s"]) > 0) {
       result.perf = await measure(page, Number(opt["perf-s"]));
@@ -149,6 +195,18 @@ async function main() {
     await page.waitForTimeout(400); // paused: the page must stay on that frame
     const still = await readG(page);
     check("pause freezes the frame", still.seq === shown.seq, { seq: shown.seq, later: still.seq });
+    if (webgl) {
+      // a lost WebGL context (the graphics process restarted) while paused: said in the pane, drawn again once back
+      await page.evaluate(() => window.snakesenseViewer.renderer.forceContextLoss());
+      await page.waitForFunction(() => document.body.dataset.webgl === "lost", null, { timeout: TIMEOUT_MS });
+      const lost = await page.evaluate(() => (document.getElementById("view-status").hidden ? null : document.getElementById("view-status").textContent));
+      check("a lost WebGL context is said in the pane", /lost its WebGL context/.test(lost ?? ""), { status: lost });
+      await page.evaluate(() => window.snakesenseViewer.renderer.forceContextRestore());
+      await page.waitForFunction(() => document.body.dataset.webgl === "ok" && document.body.dataset.view === "robot", null, { timeout: TIMEOUT_MS });
+      const back = await paneInk(page);
+      check("restored while paused, the 3D pane is drawn again", back.fraction > 0.01 && back.fraction < 0.5 && back.status === null, back);
+      if (opt.screenshot) await page.screenshot({ path: opt.screenshot.replace(/\.png$/, "-restored.png") });
+    }
     const token = new URL(opt.url).searchParams.get("token");
     const api = new URL("api/frame", opt.url);
     if (token) api.searchParams.set("token", token);

@@ -20,17 +20,36 @@ const PERF_SAMPLES = 600;
 
 const panels = new Panels();
 const canvas = document.getElementById("view") as HTMLCanvasElement;
+const viewStatus = document.getElementById("view-status")!; // what the 3D pane waits for, until it shows the robot
+const viewError = document.getElementById("view-error")!;
 let scene: RobotScene | null = null;
+let linkText = "connecting";
+
+/** The pane's message: why it does not show the robot yet (null: it does). */
+function setViewStatus(text: string | null): void {
+  viewStatus.hidden = text === null;
+  if (text !== null && viewStatus.textContent !== text) viewStatus.textContent = text;
+  document.body.dataset.view = text === null ? "robot" : "waiting";
+}
+
 try {
   const gpu = probeRenderer();
   document.body.dataset.renderer = gpu.name;
   scene = new RobotScene(canvas, !gpu.software);
   document.body.dataset.webgl = "ok";
+  setViewStatus(`waiting for the robot from the server (${linkText})`);
+  scene.onContext = (ok) => {
+    document.body.dataset.webgl = ok ? "ok" : "lost";
+    if (!ok) setViewStatus("the 3D view lost its WebGL context (the browser's graphics process restarted?); waiting for it to come back; the numbers still update");
+  };
 } catch (e) {
   document.body.dataset.webgl = "failed";
-  const note = document.getElementById("view-error")!;
-  note.textContent = `3D view unavailable (WebGL: ${(e as Error).message}); the numbers still update.`;
-  note.hidden = false;
+  setViewStatus(null);
+  viewError.textContent =
+    `3D view unavailable: this browser could not start WebGL (${(e as Error).message}). ` +
+    "Turn on hardware acceleration, or allow a software renderer (Chromium: without --disable-software-rasterizer). The numbers still update.";
+  viewError.hidden = false;
+  document.body.dataset.view = "unavailable";
 }
 const plot = new GPlot(document.getElementById("plot") as HTMLCanvasElement, PLOT_WINDOW_S);
 const trailRing = new PointRing(1024); // >= TRAIL_WINDOW_S at one point per 10 ms
@@ -54,13 +73,21 @@ const perf = {
   framesReceived: 0,
   connects: 0, // times the link went live (a reconnect after a server restart adds one)
 };
-(window as unknown as { snakesenseViewer: unknown }).snakesenseViewer = { perf, stats: scene?.stats ?? null };
+// For tools and the end-to-end test: the counters, and where a point (mm, P0) is in the view.
+(window as unknown as { snakesenseViewer: unknown }).snakesenseViewer = {
+  perf,
+  stats: scene?.stats ?? null,
+  project: (xyz_mm: number[]) => scene?.project(xyz_mm) ?? null,
+  renderer: scene?.renderer ?? null,
+};
 
 const token = tokenFromSearch(location.search);
 const connection = new Connection({ robot: apiUrl(location, "robot", token), ws: wsUrl(location, token) }, browserDeps(), {
   state: (state, detail) => {
     if (state === "live") perf.connects++;
     panels.setLink(state, detail);
+    linkText = detail ? `${state}: ${detail}` : state;
+    if (scene !== null && robot === null) setViewStatus(`waiting for the robot from the server (${linkText})`);
   },
   robot: (r) => {
     if (robot === null || !sameGeometry(robot, r)) scene?.setRobot(r);
@@ -135,6 +162,7 @@ function tick(now: number): void {
   }
   trailDirty = false;
   if (scene?.render()) worked = true;
+  if (scene !== null && !viewStatus.hidden && scene.showsRobot) setViewStatus(null);
   if (worked && shown !== null) perf.workMs[perf.workCount++ % PERF_SAMPLES] = performance.now() - t0;
   if (plotDirty && now - lastPlot >= PLOT_INTERVAL_MS) {
     plot.draw(plotRing);
@@ -145,7 +173,8 @@ function tick(now: number): void {
     lastPanels = now;
     if (latest !== null && latest !== panelFrame) {
       panelFrame = latest;
-      scene?.setPlatformStates(panels.update(latest, paused));
+      const states = panels.update(latest, paused); // also without a 3D view (`scene?.f(g())` would skip g)
+      scene?.setPlatformStates(states);
     }
     panels.setControls(paused, recording);
   }

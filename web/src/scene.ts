@@ -10,8 +10,10 @@ import type { Frame, RobotInfo } from "./protocol";
 import type { RowState } from "./format";
 import { PointRing } from "./ring";
 import { niceStep } from "./plot";
+import { fitDistance, reachRadiusMm } from "./view";
 
 const BACKGROUND = 0x16191e;
+const DEFAULT_FLOOR_MM = 200; // the floor drawn before the robot description comes
 const DISC_COLOUR = new THREE.Color(0xaebdd0);
 const BASE_COLOUR = new THREE.Color(0xd9953f);
 const STALE_COLOUR = new THREE.Color(0xe0b030);
@@ -52,6 +54,7 @@ interface RobotMeshes {
   platformAxisMm: number;
   gAxisMm: number;
   straightMm: number;
+  reachMm: number; // G's reach from P0: the view fits this sphere
   states: (RowState | "")[]; // per platform, what the disc colour shows
 }
 
@@ -87,10 +90,14 @@ export class RobotScene {
   private grid: THREE.GridHelper | null = null;
   private worldAxes: THREE.LineSegments | null = null;
   private dirty = true;
-  private hasFrame = false;
+  private fitAspect = 0; // the aspect resetView last fitted (a resize refits until the user moves the view)
+  private userMoved = false;
+  private contextLost = false;
+  private drewRobot = false; // a robot drawn since the context was (re)made
+  /** Called when the WebGL context is lost (false) and when it is back (true). */
+  onContext: ((ok: boolean) => void) | null = null;
   private readonly m = new THREE.Matrix4(); // scratch
   private readonly e = new Float64Array(16); // scratch pose matrix (column-major)
-  private readonly bbox = new THREE.Box3();
   private readonly v = new THREE.Vector3();
 
   constructor(private readonly canvas: HTMLCanvasElement, antialias = true) {
@@ -102,14 +109,35 @@ export class RobotScene {
     this.controls.enableDamping = true;
     this.controls.dampingFactor = 0.15;
     this.controls.addEventListener("change", () => (this.dirty = true));
+    this.controls.addEventListener("start", () => (this.userMoved = true)); // a drag or wheel by the user
     this.root.rotation.x = -Math.PI / 2; // robot z -> three y, robot y -> three -z
     this.scene.add(this.root);
     this.scene.add(new THREE.HemisphereLight(0xffffff, 0xb0b8c8, 2.2));
     const sun = new THREE.DirectionalLight(0xffffff, 1.6);
     sun.position.set(1, 2, 1.5);
     this.scene.add(sun);
+    // A lost context (the browser's GPU process restarted, a software renderer that gave up)
+    // leaves the canvas empty: say so, and draw again once it is restored (three.js restores
+    // its own state; nothing else would mark the view as needing a redraw while paused).
+    canvas.addEventListener("webglcontextlost", () => {
+      this.contextLost = true;
+      this.drewRobot = false;
+      this.onContext?.(false);
+    });
+    canvas.addEventListener("webglcontextrestored", () => {
+      this.contextLost = false;
+      this.renderer.setClearColor(BACKGROUND); // three.js makes its state anew: black otherwise
+      this.dirty = true;
+      this.onContext?.(true);
+    });
+    this.setFloor(DEFAULT_FLOOR_MM); // the floor and P0's axes from the start: the pane is never blank
     new ResizeObserver(() => this.resize()).observe(canvas);
     this.resize();
+  }
+
+  /** Whether the view has drawn a robot since the context was (re)made. */
+  get showsRobot(): boolean {
+    return this.drewRobot && !this.contextLost;
   }
 
   resize(): void {
@@ -117,6 +145,9 @@ export class RobotScene {
     this.renderer.setSize(w, h, false);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
+    // the view was fitted to another shape of the pane (the first layout, a window resize):
+    // fit it again unless the user has moved it since
+    if (!this.userMoved && this.fitAspect !== this.camera.aspect) this.resetView();
     this.dirty = true;
   }
 
@@ -173,12 +204,13 @@ export class RobotScene {
       platformAxisMm: 0.55 * moduleMm,
       gAxisMm: 1.1 * moduleMm,
       straightMm,
+      reachMm: reachRadiusMm(robot),
       states: new Array(n + 1).fill(""),
     };
     this.setPlatformStates(new Array<RowState>(n + 1).fill("ok")); // creates the instance colours
     this.setFloor(straightMm);
     this.showStraight(robot);
-    this.hasFrame = false;
+    this.userMoved = false;
     this.resetView();
   }
 
@@ -225,10 +257,6 @@ export class RobotScene {
   update(frame: Frame, d1_mm: readonly number[]): void {
     const t0 = performance.now();
     this.applyPoses(frame.platforms, frame.g, d1_mm);
-    if (!this.hasFrame) {
-      this.hasFrame = true;
-      this.resetView(); // frame the first real shape of this robot
-    }
     this.stats.lastUpdateMs = performance.now() - t0;
   }
 
@@ -337,43 +365,40 @@ export class RobotScene {
     }
   }
 
-  /** Frame the robot: its current shape (with G's axes) when a frame has come, else the straight robot. */
+  /**
+   * Frame everything G can reach: the sphere about P0 whose radius is the robot's full length
+   * (view.ts), seen from the front right and above, with P0 at its centre. The same view for
+   * every shape, so the robot and G's trail stay in it as they move.
+   */
   resetView(): void {
+    this.userMoved = false;
     const r = this.robot;
-    const box = this.bbox.makeEmpty();
-    if (r === null) {
-      box.set(this.v.set(-100, -100, 0), new THREE.Vector3(100, 100, 200));
-    } else {
-      const a = r.backbonePositions;
-      for (let i = 0; i < a.length; i += 3)
-        if (Number.isFinite(a[i] + a[i + 1] + a[i + 2])) box.expandByPoint(this.v.set(a[i], a[i + 1], a[i + 2]));
-      const axes = r.axesPositions; // the bodies' axes (G's are the longest)
-      for (let i = 0; i < axes.length; i += 3)
-        if (Number.isFinite(axes[i] + axes[i + 1] + axes[i + 2])) box.expandByPoint(this.v.set(axes[i], axes[i + 1], axes[i + 2]));
-      box.expandByPoint(this.v.set(0, 0, 0));
-    }
-    const centre = box.getCenter(new THREE.Vector3());
-    // at least half the straight robot: a robot curled up at the start still leaves room to move
-    const radius = Math.max(0.5 * box.getSize(new THREE.Vector3()).length(), r ? 0.5 * r.straightMm : 50);
-    // robot coordinates -> three: (x, y, z) -> (x, z, -y)
-    const target = new THREE.Vector3(centre.x, centre.z, -centre.y);
-    const direction = new THREE.Vector3(1.0, 1.1, 1.7).normalize(); // from front-right (robot -y, +x), above
-    const halfFov = THREE.MathUtils.degToRad(this.camera.fov / 2);
-    const fit = Math.min(halfFov, Math.atan(Math.tan(halfFov) * this.camera.aspect));
-    const distance = (1.2 * radius) / Math.sin(fit);
+    const radius = r ? r.reachMm : 100;
+    const target = new THREE.Vector3(0, 0, 0); // P0
+    const direction = new THREE.Vector3(1.0, 1.1, 1.7).normalize(); // three coordinates: from robot +x, -y, above
+    const distance = fitDistance(radius, this.camera.fov, this.camera.aspect);
+    this.fitAspect = this.camera.aspect;
     this.camera.position.copy(target).addScaledVector(direction, distance);
-    this.camera.near = Math.max(0.1, distance / 200);
-    this.camera.far = distance * 50;
+    this.camera.near = Math.max(0.1, (distance - radius) / 10);
+    this.camera.far = (distance + radius) * 10;
     this.camera.updateProjectionMatrix();
     this.controls.target.copy(target);
     this.controls.update();
     this.dirty = true;
   }
 
+  /** Where a point (mm, P0's frame) is in the view: normalised device coordinates, -1..1 inside. */
+  project(xyz_mm: readonly number[]): [number, number, number] {
+    this.root.updateMatrixWorld();
+    this.camera.updateMatrixWorld(); // and its inverse
+    const v = this.v.set(xyz_mm[0], xyz_mm[1], xyz_mm[2]).applyMatrix4(this.root.matrixWorld).project(this.camera);
+    return [v.x, v.y, v.z];
+  }
+
   /** Render if anything changed (new poses, camera moved, resized). Returns whether it did. */
   render(): boolean {
     if (this.controls.update()) this.dirty = true;
-    if (!this.dirty) return false;
+    if (!this.dirty || this.contextLost) return false; // lost: stay dirty, draw once it is back
     const t0 = performance.now();
     this.renderer.render(this.scene, this.camera);
     this.stats.lastRenderMs = performance.now() - t0;
@@ -382,6 +407,7 @@ export class RobotScene {
     this.stats.lastTriangles = info.triangles;
     this.stats.lastLines = info.lines;
     this.stats.frames++;
+    this.drewRobot = this.robot !== null;
     this.dirty = false;
     return true;
   }
