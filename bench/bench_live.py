@@ -34,9 +34,7 @@ import argparse
 import json
 import os
 import platform
-import re
 import resource
-import select
 import signal
 import subprocess
 import sys
@@ -46,6 +44,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from common import viewer_url  # bench/common.py, beside this file
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -173,15 +173,7 @@ def run_scenario(name: str, robot_file: Path, source: str, seconds: float, warmu
     server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     client = None
     try:
-        fd, data, url = server.stderr.fileno(), b"", None
-        deadline = time.monotonic() + 60
-        while url is None and time.monotonic() < deadline and server.poll() is None:
-            if select.select([fd], [], [], 0.1)[0]:
-                data += os.read(fd, 65536)
-                m = re.search(rb"serving the viewer at (http://[^\s]+/)", data)
-                url = m and m.group(1).decode()
-        if url is None:
-            raise RuntimeError(f"{name}: the server did not start: {data.decode(errors='replace')}")
+        url, data = viewer_url(server, f"{name}: the server")
         client = subprocess.Popen([sys.executable, "-c", CLIENT, url + "ws", str(warmup + seconds + 30)],
                                   stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         rest = server.communicate(timeout=warmup + seconds + 90)[1]

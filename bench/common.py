@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import platform
+import re
+import select
+import subprocess
+import time
 from pathlib import Path
 
 
@@ -15,3 +20,18 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor()
+
+
+def viewer_url(proc: subprocess.Popen, what: str, timeout_s: float = 60.0) -> tuple[str, bytes]:
+    """The viewer's address that `snakesense run` / `demo` (proc, stderr a binary pipe) prints at
+    start, and the bytes read so far; RuntimeError with its output if it ends or takes too long."""
+    fd, data, url = proc.stderr.fileno(), b"", None
+    deadline = time.monotonic() + timeout_s
+    while url is None and time.monotonic() < deadline and proc.poll() is None:
+        if select.select([fd], [], [], 0.1)[0]:
+            data += os.read(fd, 65536)
+            m = re.search(rb"serving the viewer at (http://[^\s]+/)", data)
+            url = m and m.group(1).decode()
+    if url is None:
+        raise RuntimeError(f"{what} did not start: {data.decode(errors='replace')}")
+    return url, data
