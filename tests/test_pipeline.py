@@ -299,6 +299,16 @@ def test_a_run_that_cannot_keep_up_says_so_in_the_status_line_summary_and_api_st
     assert f"falling behind: {stats.overruns} overruns, {stats.skipped} ticks skipped, 0 degraded frames" \
         in out.getvalue()
     assert not stats.falling_behind(time.monotonic() + 10.0)  # "falling behind" is about the last 5 s
+    # a lone late tick is not falling behind: it takes 1 % of the ticks (5 in 5 s at 100 Hz)
+    from snakesense.live.pipeline import PipelineStats
+
+    lone = PipelineStats(frames=1000, skipped=3, period_s=0.01)
+    lone.note_behind(100.0, 3)
+    assert not lone.falling_behind(100.5) and not lone.fell_behind()
+    lone.note_behind(101.0, 2)
+    assert lone.falling_behind(101.5) and not lone.falling_behind(106.5)
+    lone.skipped = 20
+    assert lone.fell_behind()
 
     with open_source(f"replay:{csv}", robot3, fast=True) as source:  # a run that kept up
         pipeline = Pipeline(robot3, source, rate_hz=100.0)

@@ -176,8 +176,8 @@ def _summary(out: TextIO, title: str, pipeline: Pipeline, recording: Any) -> Non
     s = pipeline.stats
     p50, p99 = s.latency_ms.percentiles()
     rate = s.mean_rate_hz()
-    behind = (f"falling behind: {s.overruns} overruns, {s.skipped} ticks skipped" if s.overruns or s.skipped
-              else "no overruns")
+    counts = f"{s.overruns} overruns, {s.skipped} ticks skipped"
+    behind = f"falling behind: {counts}" if s.fell_behind() else counts if s.overruns or s.skipped else "no overruns"
     text = (f"{title}: {s.frames} frames in {s.seconds:.1f} s ({_fmt(rate, '.1f')} Hz; {s.ended}), latency p50 "
             f"{_fmt(p50, '.2f')} p99 {_fmt(p99, '.2f')} ms, {behind}, {s.degraded} degraded frames")
     if recording is not None:

@@ -19,6 +19,7 @@ Outputs must copy what they keep: the Shape is reused by the next cycle.
 
 from __future__ import annotations
 
+import collections
 import math
 import queue
 import threading
@@ -38,7 +39,8 @@ from ..sources import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, Source, frames
 from .recorder import Recorder, new_recording_dir
 
 DEFAULT_RATE_HZ = 100.0
-FALLING_BEHIND_WINDOW_S = 5.0  # "falling behind" while an overrun or a skipped tick is this recent
+FALLING_BEHIND_WINDOW_S = 5.0  # "falling behind": over the last 5 s (live), or the whole run (summary),
+FALLING_BEHIND_SHARE = 0.01    # overruns and skipped ticks were at least 1 % of the ticks
 
 
 # ---- results and statistics ----
@@ -106,7 +108,7 @@ class PipelineStats:
     overruns: int = 0          # cycles whose work took longer than a period
     skipped: int = 0           # ticks the driver skipped (a slow cycle or source) since the first frame
     started_s: float = math.nan
-    behind_s: float = math.nan  # time.monotonic() of the latest overrun or skipped tick
+    period_s: float = math.nan  # the pipeline's period
     first_frame_s: float = math.nan  # time.monotonic() of the first and the last result
     last_frame_s: float = math.nan
     seconds: float = 0.0
@@ -114,11 +116,25 @@ class PipelineStats:
     latency_ms: Window = field(default_factory=Window)
     cycle_ms: Window = field(default_factory=Window)
     frame_times_s: Window = field(default_factory=lambda: Window(256))  # monotonic time of each frame
+    behind: collections.deque = field(default_factory=collections.deque)  # (monotonic, overruns + ticks skipped)
 
-    def falling_behind(self, now_s: float | None = None, window_s: float = FALLING_BEHIND_WINDOW_S) -> bool:
-        """Whether the machine did not keep up lately: an overrun or a skipped tick in the last window_s."""
+    def note_behind(self, now_s: float, events: int) -> None:
+        """Count overruns or skipped ticks at now_s (for falling_behind; kept for its window only)."""
+        self.behind.append((now_s, events))
+        while self.behind and self.behind[0][0] < now_s - FALLING_BEHIND_WINDOW_S:
+            self.behind.popleft()
+
+    def falling_behind(self, now_s: float | None = None) -> bool:
+        """Whether the machine does not keep up: overruns and skipped ticks in the last 5 s were
+        at least 1 % of its ticks (a lone late tick is not falling behind)."""
         now_s = time.monotonic() if now_s is None else now_s
-        return now_s - self.behind_s <= window_s  # False while behind_s is NaN
+        events = sum(k for t, k in self.behind if t >= now_s - FALLING_BEHIND_WINDOW_S)
+        return events > 0 and events >= FALLING_BEHIND_SHARE * FALLING_BEHIND_WINDOW_S / self.period_s
+
+    def fell_behind(self) -> bool:
+        """Whether the run as a whole did not keep up: overruns and skipped ticks >= 1 % of its ticks."""
+        events = self.overruns + self.skipped
+        return events > 0 and events >= FALLING_BEHIND_SHARE * (self.frames + self.skipped)
 
     def mean_rate_hz(self) -> float:
         """Frames per second from the first frame to the last."""
@@ -300,6 +316,7 @@ class Pipeline:
         a server can go on showing the last frame.
         """
         stats, source, period = self.stats, self.source, self.period_s
+        stats.period_s = period
         realtime = source.realtime
         shape, outputs = self._shape, self.outputs
         start = time.monotonic()
@@ -342,7 +359,7 @@ class Pipeline:
                         first_tick = frame.tick
                     skipped = frame.tick - first_tick + 1 - stats.frames
                     if skipped > stats.skipped:
-                        stats.behind_s = ready
+                        stats.note_behind(ready, skipped - stats.skipped)
                         stats.skipped = skipped
                 if calibrating is not None:
                     self._calibration_step(frame)
@@ -352,7 +369,7 @@ class Pipeline:
                 stats.cycle_ms.add(cycle_s * 1000.0)
                 if cycle_s > period:
                     stats.overruns += 1
-                    stats.behind_s = ready
+                    stats.note_behind(ready, 1)
                 if stop is not None and stop.is_set():
                     stats.ended = "stopped"
                     break
