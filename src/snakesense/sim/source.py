@@ -117,9 +117,10 @@ class SimSource(Source):
             self._counters["dropped"] += rec.dropped
             pending = self._pending
             if pending and new and new[0][0] < pending[-1][0]:  # arrivals overlap the previous chunk's
-                merged = list(heapq.merge(pending, new))
-                pending.clear()  # in place: a reader may hold this deque
-                pending.extend(merged)
+                tail = []  # the few pending samples after the chunk's first: merged in place (a reader holds the deque)
+                while pending and pending[-1][0] > new[0][0]:
+                    tail.append(pending.pop())
+                pending.extend(heapq.merge(reversed(tail), new))
             else:
                 pending.extend(new)
             self._order = order
