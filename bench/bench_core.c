@@ -22,22 +22,10 @@
 #include <time.h>
 
 #include "snakesense/snakesense.h"
+#include "bench_timing.h"
 #ifdef SS_BENCH_VARIANTS
 #include "../core/src/ss_pipeline.h"
 #endif
-
-/* Keep the compiler from hoisting the loop-invariant call out of the timing loop. */
-#if defined(__GNUC__) || defined(__clang__)
-#define CLOBBER_MEMORY() __asm__ __volatile__("" : : : "memory")
-#else
-#define CLOBBER_MEMORY() ((void)0)
-#endif
-
-static double now_s(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 #ifdef SS_BENCH_VARIANTS
 static ss_pipeline_variant g_variant = SS_PIPELINE_AUTO;

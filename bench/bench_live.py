@@ -34,9 +34,7 @@ import argparse
 import json
 import os
 import platform
-import re
 import resource
-import select
 import signal
 import subprocess
 import sys
@@ -46,6 +44,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from common import viewer_url  # bench/common.py, beside this file
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -85,7 +85,7 @@ def write_robot(path: Path) -> None:
 
 def write_csv(path: Path, robot, seconds: float) -> None:
     """An angles CSV at 100 Hz: the simulated network resampled as the assembler would."""
-    from snakesense.csvio import angles_header, format_csv_rows
+    from snakesense.io.csv import angles_header, format_csv_rows
     from snakesense.sim.motion import make_motion
     from snakesense.sim.sensors import SensorNetwork, load_profile
 
@@ -125,8 +125,8 @@ def write_can_log(path: Path, robot, seconds: float) -> None:
 
 def child(robot_file: str, source: str, seconds: float, warmup: float, out_json: str, record: str | None) -> None:
     from snakesense import Robot
-    from snakesense.pipeline import Window
-    from snakesense.runcmd import live
+    from snakesense.live.pipeline import Window
+    from snakesense.cli.run import run_live
 
     robot = Robot.from_toml(robot_file)
 
@@ -159,7 +159,7 @@ def child(robot_file: str, source: str, seconds: float, warmup: float, out_json:
     def on_started(pipeline, server) -> None:
         threading.Thread(target=measure, args=(pipeline, server), daemon=True).start()
 
-    live(robot, source, port=0, quiet=True, seconds=warmup + seconds + 60.0, record=record, on_started=on_started)
+    run_live(robot, source, port=0, quiet=True, seconds=warmup + seconds + 60.0, record=record, on_started=on_started)
 
 
 # ---- the parent ----
@@ -173,15 +173,7 @@ def run_scenario(name: str, robot_file: Path, source: str, seconds: float, warmu
     server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     client = None
     try:
-        fd, data, url = server.stderr.fileno(), b"", None
-        deadline = time.monotonic() + 60
-        while url is None and time.monotonic() < deadline and server.poll() is None:
-            if select.select([fd], [], [], 0.1)[0]:
-                data += os.read(fd, 65536)
-                m = re.search(rb"serving the viewer at (http://[^\s]+/)", data)
-                url = m and m.group(1).decode()
-        if url is None:
-            raise RuntimeError(f"{name}: the server did not start: {data.decode(errors='replace')}")
+        url, data = viewer_url(server, f"{name}: the server")
         client = subprocess.Popen([sys.executable, "-c", CLIENT, url + "ws", str(warmup + seconds + 30)],
                                   stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         rest = server.communicate(timeout=warmup + seconds + 90)[1]

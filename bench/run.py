@@ -4,14 +4,15 @@
     .venv/bin/python bench/run.py --quick    # fewer repeats, smaller batches and recording
     .venv/bin/python bench/run.py --cli      # only the CLI timing
     .venv/bin/python bench/run.py --no-sensors  # skip the sensor network (bench/bench_sensors.py)
-    .venv/bin/python bench/run.py --baseline REF  # "before" = the core and package at REF (default main)
+    .venv/bin/python bench/run.py --baseline REF  # "before" = the core and package at REF (default main;
+                                                  # --quick: none)
 
 For each n: per-frame latency of robot.shape(e, out=out) and of the allocating robot.shape(e)
 from Python, of the C core (bench/bench_core.c, built here with the package's flags), of
 Pinocchio's forwardKinematics + updateFramePlacements on the exported URDF, and batch
 throughput (module-frames per second) of robot.shape(E) with 1 and all threads and of the
-numpy peer snakesense.reference.shape_from_euler. "Before" is the same measured on a build
-of the baseline commit (C: bench_core.c against its core; Python: its package, built once
+numpy peer snakesense.estimators.reference.shape_from_euler. "Before" is the same measured
+on a build of the baseline commit (C: bench_core.c against its core; Python: its package, built once
 into build/bench/baseline-SHA/), "after" on this tree, in the same run. Each build runs in
 its own timing worker (bench/bench_worker.py); all of them and the peers alternate repeat
 by repeat so that drift hits all alike; the headline is the best repeat, the median follows
@@ -38,8 +39,10 @@ import pinocchio as pin
 
 import snakesense
 from snakesense import Robot, Tool
-from snakesense import reference as ref
-from snakesense.urdf import urdf_joint_names
+from snakesense.estimators import reference as ref
+from snakesense.model.urdf import urdf_joint_names
+
+from common import cpu_model  # bench/common.py, beside this file
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -110,14 +113,16 @@ def git(*args: str, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(["git", "-C", str(REPO), *args], check=True, capture_output=True, **kw)
 
 
-def build_baseline(ref: str) -> dict:
+def build_baseline(ref: str) -> dict | None:
     """The core and the package at `ref`, built once into build/bench/baseline-SHA/ (reused after):
     bench_core against its core, and its package installed as snakesense_base (a name of its own,
     so that this tree's editable install cannot shadow it) for bench_worker.py."""
     try:
         sha = git("rev-parse", "--verify", f"{ref}^{{commit}}", text=True).stdout.strip()
-    except (subprocess.CalledProcessError, FileNotFoundError) as e:
-        sys.exit(f"bench: --baseline {ref}: not a commit here ({e})")
+    except (subprocess.CalledProcessError, FileNotFoundError):
+        print(f"bench: note: no baseline: {ref} is not a commit here (not a git checkout?); "
+              "the 'before' columns stay empty", flush=True)
+        return None
     root = BUILD / f"baseline-{sha[:12]}"
     src, site = root / "src", root / "site"
     if not (src / "core").is_dir():
@@ -334,17 +339,6 @@ def cli_timing(rows: int, repeats: int, n: int = 20) -> dict:
 # ---------------------------------------------------------------- report
 
 
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo, else platform.processor()."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
 def cpu_flags(wanted: tuple[str, ...] = ("sse2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512vl",
                                           "avx512bw")) -> list[str]:
     """Which of the SIMD extensions the core's variants care about this CPU reports."""
@@ -458,8 +452,8 @@ def legend(batch_frames: int, threads_all: int, repeats: int, batch_repeats: int
             "(joint angles -> poses). Ratios are of best repeats. "
             f"Batch: T = {batch_frames} frames, best of {batch_repeats} interleaved repeats (median), "
             f"millions of module-frames per second; {threads_all} threads = threads=0 (all cores); "
-            "numpy = snakesense.reference.shape_from_euler; last column: the largest difference between after's and "
-            "before's outputs on the batch (degrees, mm, matrix entries).")
+            "numpy = snakesense.estimators.reference.shape_from_euler; last column: the largest difference "
+            "between after's and before's outputs on the batch (degrees, mm, matrix entries).")
 
 
 def cli_markdown(cli: dict) -> str:
@@ -492,8 +486,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cli", action="store_true", help="only time the CLI on the generated recording")
     ap.add_argument("--no-cli", action="store_true", help="skip the CLI timing")
     ap.add_argument("--no-sensors", action="store_true", help="skip the sensor-network benchmark (bench_sensors.py)")
-    ap.add_argument("--baseline", default="main", metavar="REF",
-                    help="git commit for the 'before' columns, built side by side (default: main; none: skip)")
+    ap.add_argument("--baseline", metavar="REF",
+                    help="git commit for the 'before' columns, built side by side (default: main, with --quick "
+                         "none; none: skip)")
     args = ap.parse_args(argv)
     repeats, target_s = (5, 0.02) if args.quick else (15, 0.05)
     batch_frames, batch_repeats = (10_000, 3) if args.quick else (100_000, 7)
@@ -512,7 +507,8 @@ def main(argv: list[str] | None = None) -> int:
 
     exe, c_cmd = build_c()
     print(f"bench: built {exe.relative_to(REPO)}: {' '.join(Path(c).name if c.endswith('.c') else c for c in c_cmd)}")
-    baseline = None if args.baseline.lower() == "none" else build_baseline(args.baseline)
+    ref = args.baseline or ("none" if args.quick else "main")
+    baseline = None if ref.lower() == "none" else build_baseline(ref)
     exes = {"after": exe}
     workers = {"after": Worker("snakesense")}
     if baseline is not None:

@@ -5,6 +5,7 @@ set(SS_CORE_SOURCES
     src/ss_joint.c
     src/ss_shape.c
     src/ss_pipeline.c
+    src/ss_chain.c
     src/ss_wt901.c
     src/ss_can.c)
 
@@ -61,13 +62,16 @@ if(SS_BUILD_TESTS)
     target_compile_definitions(test_${name} PRIVATE SS_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
     add_test(NAME ${name} COMMAND test_${name})
   endfunction()
-  # Both precisions of each: ctest names core, core_float, pipeline, pipeline_float, sensors, sensors_float.
+  # Both precisions of each: ctest names core, core_float, pipeline, pipeline_float, sensors,
+  # sensors_float, chain, chain_float.
   foreach(precision "" _float)
     ss_add_test(core${precision} snakesense_core${precision} tests/test_core.c tests/vectors.c tests/buffers.c)
     # The block pipeline against the per-step functions, and its variants against each other.
     ss_add_test(pipeline${precision} snakesense_core${precision} tests/test_pipeline.c tests/buffers.c)
     # WT901 and CAN codecs.
     ss_add_test(sensors${precision} snakesense_core${precision} tests/test_sensors.c)
+    # The chain estimator.
+    ss_add_test(chain${precision} snakesense_core${precision} tests/test_chain.c)
   endforeach()
   ss_add_test(pipeline_optimised snakesense_core_optimised tests/test_pipeline.c tests/buffers.c)
 endif()

@@ -1,4 +1,4 @@
-"""The frame assembler (snakesense.assembler): ages, stale and missing sensors, drops, the tick driver."""
+"""The frame assembler (snakesense.sources.assembler): ages, stale and missing sensors, drops, the tick driver."""
 
 import math
 import time
@@ -7,8 +7,9 @@ import uuid
 import numpy as np
 import pytest
 
-from snakesense import Robot, reference
-from snakesense.assembler import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, frames
+from snakesense import Robot
+from snakesense.estimators import reference
+from snakesense.sources.assembler import DEFAULT_MAX_AGE_MS, Frame, FrameAssembler, frames
 from snakesense.sources import STATUS_CHECKSUM_ERRORS, STATUS_SENSOR_TIMEOUT, Sample, Source, open_source
 
 ROBOT = Robot(modules=3)  # sensors P0..P3
@@ -247,15 +248,67 @@ def test_realtime_driver_never_asks_to_wait_past_one_period():
     assert [f.seq for f in got] == list(range(len(got)))
 
 
+def test_realtime_driver_gives_every_row_of_a_replay_a_frame():
+    """A CSV replay: every sensor's sample of row k at the same time. The first row is there at
+    the clock's start: it is a frame of its own, not overwritten by the second row at the first
+    tick (a recording of the replay would lose it)."""
+    rows = 30  # row 0 at the start, row k a little before the tick k periods later
+    samples = [euler(max(0.0, k * 0.01 - 0.0005), p, (float(k), 0.0, 0.0)) for k in range(rows) for p in range(4)]
+    got = list(frames(ClockSource(samples, end_s=samples[-1].t_s), FrameAssembler(ROBOT, rate_hz=100.0)))
+    assert [f.euler_deg[0, 0] for f in got] == [float(k) for k in range(rows)]
+    assert got[0].t_s == 0.0 and got[0].state == ("ok",) * 4
+
+
+class EarlyWakeSource(ClockSource):
+    """Its wait returns after at most 4 ms (a source woken by its data), so that it can end between ticks."""
+
+    def wait(self, timeout_s):
+        super().wait(min(timeout_s, 0.004))
+
+
+def test_realtime_driver_makes_a_last_frame_of_samples_after_the_last_tick():
+    samples = steady(100.0, 0.1) + [euler(0.1032, p, (99.0, 0.0, 0.0)) for p in range(4)]
+    src = EarlyWakeSource(samples, end_s=samples[-1].t_s)
+    got = list(frames(src, FrameAssembler(ROBOT, rate_hz=100.0)))
+    assert src.ended
+    assert got[-1].euler_deg[:, 0].tolist() == [99.0] * 4  # the samples that came after the last tick
+    assert got[-1].t_s > got[-2].t_s and [f.seq for f in got] == list(range(len(got)))
+
+
+class StallingSource(ClockSource):
+    """Its read at ``stall_at_s`` takes 60 ms after collecting what was due (the reading thread
+    held up on a busy machine)."""
+
+    stall_at_s = 0.2
+
+    def read(self, timeout_s):
+        out = super().read(timeout_s)
+        if self.stall_at_s is not None and self.t >= self.stall_at_s:
+            self.stall_at_s = None
+            self.t += 0.060
+        return out
+
+
+def test_realtime_driver_reads_again_after_a_held_up_read_so_no_sensor_looks_stale():
+    a = FrameAssembler(ROBOT, rate_hz=100.0, max_age_ms=50.0)
+    got = list(frames(StallingSource(steady(100.0, 0.5), end_s=0.5), a))
+    assert max(float(np.max(f.age_ms)) for f in got[1:]) < 15.0  # the samples that came during the stall are in
+    assert all(f.state == ("ok",) * 4 for f in got[1:])
+    gaps = np.diff([f.t_s for f in got])
+    assert gaps.max() == pytest.approx(0.07, abs=1e-6)  # the late frame: the ticks missed are skipped
+
+
 def test_realtime_driver_skips_ticks_a_slow_consumer_missed():
     a = FrameAssembler(ROBOT, rate_hz=100.0)
     src = ClockSource(steady(100.0, 0.5), end_s=0.5)
-    times = []
+    times, ticks = [], []
     for f in frames(src, a):
         times.append(f.t_s)
+        ticks.append(f.tick)
         if len(times) == 10:
             src.t += 0.0351  # the consumer took 3.5 periods
     gaps = np.diff(times)
+    assert np.diff(ticks).tolist() == [1] * 10 + [3] + [1] * (len(ticks) - 12)  # the late frame has its tick, 2 skipped
     assert gaps[9] == pytest.approx(0.0351)  # one late frame as soon as the consumer is back ...
     assert gaps[10] == pytest.approx(0.0049)  # ... then the next tick of the original schedule,
     assert np.all(np.abs(np.delete(gaps, [9, 10]) - 0.01) < 1e-9)  # no burst of catch-up frames
@@ -271,12 +324,15 @@ def test_fast_driver_ticks_on_the_recording_clock():
     got = list(frames(src, a))
     t0 = samples[0].t_s
     ticks = np.array([f.t_s for f in got])
-    np.testing.assert_allclose(ticks, t0 + 0.02 * np.arange(1, len(got) + 1), atol=1e-9)
+    np.testing.assert_allclose(ticks, t0 + 0.02 * np.arange(len(got)), atol=1e-9)  # the first tick is t0
     assert ticks[-1] >= samples[-1].t_s - 1e-9  # the last frame holds the last samples
     for f in got:  # every frame holds exactly the samples up to its tick
         for p in range(4):
             heard = [s for s in samples if s.platform == p and s.t_s <= f.t_s + 1e-12]
-            assert f.euler_deg[p, 0] == heard[-1].values[0]
+            if heard:
+                assert f.euler_deg[p, 0] == heard[-1].values[0]
+            else:  # the first frame, at t0: only P0 had sent by then
+                assert f is got[0] and p > 0 and f.state[p] == "missing"
     states = [f.state[0] for f in got]
     assert "stale" in states and states[-1] == "ok"
     silent = [f for f in got if 1000.2 + 0.025 < f.t_s < 1000.5]

@@ -1,4 +1,4 @@
-"""The command line and its CSV reading and writing (snakesense.cli, snakesense.csvio)."""
+"""The command line and its CSV reading and writing (snakesense.cli, snakesense.io.csv)."""
 
 import importlib.util
 import os
@@ -10,10 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from snakesense import Robot, reference
-from snakesense.cli import main, run_shape
-from snakesense.csvio import (CsvError, angles_header, atomic_output, format_csv_rows, quaternion_columns,
-                              read_angles, shape_columns)
+from snakesense import Robot
+from snakesense.cli import main
+from snakesense.estimators import reference
+from snakesense.estimators.files import run_shape
+from snakesense.io.atomic import atomic_output
+from snakesense.io.csv import CsvError, angles_header, format_csv_rows, quaternion_columns, read_angles, shape_columns
 
 ROBOT_TOML = """\
 name = "test-n3"
@@ -77,7 +79,7 @@ def expected_table(robot, t_s, euler_deg):
     s = robot.shape(euler_deg)
     n, frames = robot.modules, len(t_s)
     poses = np.concatenate([s.xyz_mm, s.rpy_deg], axis=2).reshape(frames, 6 * (n + 1))
-    return np.column_stack([t_s, s.joint_deg.reshape(frames, 2 * n), poses])
+    return np.column_stack([t_s, s.joint_deg.reshape(frames, 2 * n), poses, s.twist_deg])
 
 
 # ---- shape ----
@@ -89,8 +91,10 @@ def test_shape_matches_robot_shape(tmp_path, robot_file, robot, angles, capsys):
     assert rc == 0, stderr
     header, table = load_shape(out)
     assert header == shape_columns(robot)
-    assert len(header) == 1 + 2 * 3 + 6 * 4 and header[:3] == ["t_s", "j1_x_deg", "j1_y_deg"]
-    assert header[-6:] == ["g_x_mm", "g_y_mm", "g_z_mm", "g_roll_deg", "g_pitch_deg", "g_yaw_deg"]
+    assert len(header) == 1 + 2 * 3 + 6 * 4 + 3 and header[:3] == ["t_s", "j1_x_deg", "j1_y_deg"]
+    assert header[25:31] == ["g_x_mm", "g_y_mm", "g_z_mm", "g_roll_deg", "g_pitch_deg", "g_yaw_deg"]
+    assert header[31:] == ["j1_twist_deg", "j2_twist_deg", "j3_twist_deg"]  # appended: the columns before keep
+    # their places for readers that go by position
     np.testing.assert_allclose(table, expected_table(robot, t_s, euler_deg), rtol=0, atol=5.1e-7)
     assert "50 rows" in stderr and "max |twist|" in stderr and "joint" in stderr
     assert stdout == ""
@@ -114,8 +118,11 @@ def test_summary_reports_the_largest_twist(tmp_path, robot_file, robot, angles, 
     rc, _, stderr = run(["shape", robot_file, path, "-o", tmp_path / "s.csv"], capsys)
     assert rc == 0
     assert "max |twist| 7.500 deg on joint 2 (t_s 0.17)" in stderr
-    _, table = load_shape(tmp_path / "s.csv")
+    header, table = load_shape(tmp_path / "s.csv")
     np.testing.assert_allclose(table[17, 3:5], [tx, ty], atol=1e-6)  # the U-joint part is unchanged
+    twist = table[:, [header.index(f"j{j}_twist_deg") for j in (1, 2, 3)]]
+    assert twist[17, 1] == pytest.approx(-7.5, abs=1e-6)  # the twist is in the file, per joint and frame
+    assert np.abs(np.delete(twist, 17, axis=0)).max() < 1e-6 and abs(twist[17, 0]) < 1e-6
 
 
 def test_columns_in_any_order_with_extra_columns(tmp_path, robot_file, robot, angles, capsys):
@@ -286,7 +293,7 @@ def test_error_after_many_rows_leaves_no_output(tmp_path, robot, angles):
     out = tmp_path / "o" / "shape.csv"
     out.parent.mkdir()
     with pytest.raises(CsvError, match=r":48: column 's0_pitch_deg' \(column 3\): '1.2.3' is not a number"):
-        run_shape(robot, path, out, progress=False, chunk_rows=5)  # 9 chunks written before the bad one
+        run_shape(robot, path, out, chunk_rows=5)  # 9 chunks written before the bad one
     assert os.listdir(out.parent) == []
 
 
@@ -424,6 +431,22 @@ def test_help_explains_units_and_points_to_the_docs(capsys):
         assert info.value.code == 0
         text = capsys.readouterr().out
         assert "docs/conventions.md" in text and "docs/formats.md" in text and "mm" in text
+
+
+@pytest.mark.parametrize("command", ["run", "sensors", "record"])
+def test_the_source_help_names_every_registered_source(command, capsys):
+    """--source of every command that takes one lists each scheme of sources.SOURCES (sim included)."""
+    from snakesense.cli import build_parser
+    from snakesense.sources import SOURCES
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
+    source = next(a for a in sub._actions if a.dest == "source")
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    for scheme in SOURCES:
+        assert f"{scheme}:" in source.help or f"{scheme}[:" in source.help, (scheme, source.help)
+        assert f"\n  {scheme}" in text, (scheme, text)  # its line in the sources table
 
 
 def test_version(capsys):

@@ -1,7 +1,8 @@
-"""The live pipeline (snakesense.pipeline) and `snakesense run` (snakesense.runcmd) on replayed recordings."""
+"""The live pipeline (snakesense.live.pipeline) and `snakesense run` (snakesense.cli.run) on replayed recordings."""
 
 import math
 import os
+import re
 import select
 import signal
 import subprocess
@@ -14,10 +15,12 @@ import numpy as np
 import pytest
 
 from snakesense import FrameAssembler, Robot, _core
-from snakesense.cli import run_shape
-from snakesense.csvio import angles_header, read_angles, shape_columns
-from snakesense.pipeline import (CalibrationError, DirectEstimator, Pipeline, Recorder, Window, load_calibration,
-                                 make_estimator)
+from snakesense.estimators import DirectEstimator, make_estimator
+from snakesense.estimators.files import run_shape
+from snakesense.io.csv import angles_header, read_angles, shape_columns
+from snakesense.live.pipeline import Pipeline, Window
+from snakesense.live.recorder import Recorder
+from snakesense.model.calibration import CalibrationError, load_calibration
 from snakesense.sources import DEG_PER_LSB, Sample, open_source
 
 WAIT_S = 30.0
@@ -93,8 +96,8 @@ def test_unknown_estimator_lists_the_available_ones(robot3):
     assert isinstance(make_estimator("direct", robot3), DirectEstimator)
 
 
-def test_calibration_files_are_refused_clearly(tmp_path):
-    with pytest.raises(CalibrationError, match="calibration files are not supported yet"):
+def test_a_missing_calibration_file_is_named(tmp_path):
+    with pytest.raises(CalibrationError, match="cal.toml: calibration file not found"):
         load_calibration(tmp_path / "cal.toml")
 
 
@@ -166,6 +169,29 @@ def test_frames_come_out_at_the_set_rate_from_a_realtime_replay(tmp_path, robot3
         np.testing.assert_allclose(g, robot3.shape(frame.euler_deg).g_xyz_mm, atol=1e-9)
 
 
+@pytest.mark.parametrize("fast", [False, True], ids=["realtime", "fast"])
+def test_run_s_is_the_time_since_the_run_started(tmp_path, robot3, fast):
+    """Each result's run_s is its frame's time less the run's start on the source's clock (the
+    replay's first row at 1000 s): what the viewer shows, rather than the source's clock."""
+    csv = tmp_path / "angles.csv"
+    t_s = write_angles_csv(csv, 3, seconds=0.3, t0_s=1000.0)
+    got = []
+
+    class Keep:
+        def on_result(self, result):
+            got.append((result.frame.t_s, result.run_s))
+
+        def close(self):
+            pass
+
+    with open_source(f"replay:{csv}", robot3, fast=fast) as source:
+        Pipeline(robot3, source, rate_hz=100.0, outputs=[Keep()]).run(seconds=WAIT_S)
+    assert len(got) >= 20
+    assert got[0][1] == pytest.approx(0.0, abs=1e-3) and got[0][0] == pytest.approx(t_s[0], abs=1e-3)
+    for t, run_s in got:
+        assert run_s == pytest.approx(t - 1000.0, abs=1e-3)
+
+
 def test_a_sensor_that_stops_is_reported_stale_within_max_age_and_the_run_goes_on(tmp_path, robot3):
     log = tmp_path / "stops.log"
     silent_from_s, max_age_ms, rate_hz = 0.8, 50.0, 100.0
@@ -193,6 +219,34 @@ def test_a_sensor_that_stops_is_reported_stale_within_max_age_and_the_run_goes_o
     assert all(np.isfinite(g).all() for _, g, _, _ in collect.results[-20:])
 
 
+
+def test_a_recording_names_the_stale_sensor_in_each_row_and_holds_the_twist(tmp_path, robot3):
+    log = tmp_path / "stops.log"
+    write_can_log(log, 3, seconds=1.6, silent_from_s=0.8, silent_node=2)
+    collect = Collect()
+    with open_source(f"replay:{log}", robot3) as source:
+        pipeline = Pipeline(robot3, source, rate_hz=100.0, max_age_ms=50.0, outputs=[collect])
+        pipeline.start_recording(tmp_path / "rec")
+        stats = pipeline.run(seconds=WAIT_S)
+        pipeline.close()
+    recorded = [r[0] for r in collect.results if "missing" not in r[0].state]
+    want = ["degraded:P2" if f.state == ("ok", "ok", "stale", "ok") else "ok" for f in recorded]
+    assert all(f.state in (("ok",) * 4, ("ok", "ok", "stale", "ok")) for f in recorded)
+    assert want.count("degraded:P2") > 30 and want.count("ok") > 30
+    for name in ("angles.csv", "shape.csv"):
+        lines = (tmp_path / "rec" / name).read_text().splitlines()
+        assert lines[0].endswith(",status")
+        assert [line.rsplit(",", 1)[1] for line in lines[1:]] == want, name
+    columns = shape_columns(robot3)
+    table = np.loadtxt(tmp_path / "rec" / "shape.csv", delimiter=",", skiprows=1, ndmin=2, usecols=range(len(columns)))
+    with read_angles(tmp_path / "rec" / "angles.csv", robot3) as reader:
+        angles = np.concatenate([c.angles for c in reader])
+    twist = table[:, [columns.index(f"j{j}_twist_deg") for j in range(1, 4)]]
+    np.testing.assert_allclose(twist, robot3.shape(angles).twist_deg, atol=1e-4)
+    assert np.abs(twist).max() > 0.01  # the test angles are not U-joint rotations: the twist is there to see
+    assert stats.degraded >= want.count("degraded:P2")
+
+
 def test_a_slow_cycle_is_an_overrun_and_its_ticks_are_skipped_not_queued(tmp_path, robot3):
     csv = tmp_path / "angles.csv"
     write_angles_csv(csv, 3, seconds=1.0)
@@ -214,6 +268,58 @@ def test_a_slow_cycle_is_an_overrun_and_its_ticks_are_skipped_not_queued(tmp_pat
     assert np.min(t[2:] - t[:-2]) > period  # at most one frame a tick (ticks stay on their grid)
 
 
+def test_a_run_that_cannot_keep_up_says_so_in_the_status_line_summary_and_api_status(tmp_path, robot3):
+    """Overruns and skipped ticks are the machine's doing, not the sensors': the status line puts
+    "falling behind: N overruns, M ticks skipped" first, the summary and /api/status say so
+    (falling_behind), and the frames' sensors stay ok (each frame has the newest samples)."""
+    import io
+
+    from snakesense.cli.run import StatusLine, _summary
+    from snakesense.live.session import pipeline_status
+
+    csv = tmp_path / "angles.csv"
+    write_angles_csv(csv, 3, seconds=0.6)
+
+    def slow(result):
+        if result.frame.seq in (10, 20):
+            time.sleep(0.035)  # 3.5 periods
+
+    collect = Collect(slow)
+    with open_source(f"replay:{csv}", robot3) as source:
+        pipeline = Pipeline(robot3, source, rate_hz=100.0, outputs=[collect])
+        stats = pipeline.run(seconds=WAIT_S)
+        status = pipeline_status(pipeline, source)
+    assert stats.overruns >= 2 and stats.skipped >= 4 and stats.falling_behind()
+    assert status["falling_behind"] is True and status["overruns"] == stats.overruns
+    line = StatusLine(pipeline, io.StringIO(), tty=False).line(pipeline.last)
+    assert line.split("  ")[1] == f"falling behind: {stats.overruns} overruns, {stats.skipped} ticks skipped", line
+    assert all(r[0].state == ("ok",) * 4 for r in collect.results[1:])
+    out = io.StringIO()
+    _summary(out, "snakesense", pipeline, None)
+    assert f"falling behind: {stats.overruns} overruns, {stats.skipped} ticks skipped, 0 degraded frames" \
+        in out.getvalue()
+    assert not stats.falling_behind(time.monotonic() + 10.0)  # "falling behind" is about the last 5 s
+    # a lone late tick is not falling behind: it takes 1 % of the ticks (5 in 5 s at 100 Hz)
+    from snakesense.live.pipeline import PipelineStats
+
+    lone = PipelineStats(frames=1000, skipped=3, period_s=0.01)
+    lone.note_behind(100.0, 3)
+    assert not lone.falling_behind(100.5) and not lone.fell_behind()
+    lone.note_behind(101.0, 2)
+    assert lone.falling_behind(101.5) and not lone.falling_behind(106.5)
+    lone.skipped = 20
+    assert lone.fell_behind()
+
+    with open_source(f"replay:{csv}", robot3, fast=True) as source:  # a run that kept up
+        pipeline = Pipeline(robot3, source, rate_hz=100.0)
+        pipeline.run(seconds=WAIT_S)
+        assert pipeline_status(pipeline, source)["falling_behind"] is False
+    out = io.StringIO()
+    _summary(out, "snakesense", pipeline, None)
+    assert "no overruns" in out.getvalue() and "falling behind" not in out.getvalue()
+    assert "falling behind" not in StatusLine(pipeline, io.StringIO(), tty=False).line(pipeline.last)
+
+
 def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp_path, robot3):
     robot_file = tmp_path / "robot.toml"
     robot_file.write_text(ROBOT_TOML.format(n=3))
@@ -226,13 +332,16 @@ def test_fast_replay_records_every_row_and_the_shape_equals_snakesense_shape(tmp
         stats = pipeline.run(seconds=WAIT_S)
         pipeline.close()
     assert stats.ended == "source ended"
-    assert stats.frames == len(t_s) - 1  # frame k at t0 + k periods holds row k: the first is at t0 + 1 period
-    run_shape(robot, tmp_path / "rec" / "angles.csv", tmp_path / "reference.csv", progress=False)
-    recorded = (tmp_path / "rec" / "shape.csv").read_bytes()
-    assert recorded == (tmp_path / "reference.csv").read_bytes()
+    assert stats.frames == len(t_s)  # frame k at t0 + k periods holds row k, from row 0 on
+    run_shape(robot, tmp_path / "rec" / "angles.csv", tmp_path / "reference.csv")
+    recorded = (tmp_path / "rec" / "shape.csv").read_text().splitlines()
+    assert recorded[0] == ",".join(shape_columns(robot)) + ",status"
+    assert all(line.endswith(",ok") for line in recorded[1:])  # a replay's sensors are never stale
+    assert "\n".join(line.removesuffix(",status").removesuffix(",ok") for line in recorded) + "\n" == \
+        (tmp_path / "reference.csv").read_text()
     with read_angles(tmp_path / "rec" / "angles.csv", robot) as reader:
         angles = np.concatenate([c.angles for c in reader])
-    np.testing.assert_allclose(angles, sensor_angles(t_s[1:], 4), atol=1e-6)
+    np.testing.assert_allclose(angles, sensor_angles(t_s, 4), atol=1e-6)
 
 
 def test_record_commands_from_another_thread_start_and_stop_a_recording(tmp_path, robot3):
@@ -258,8 +367,10 @@ def test_record_commands_from_another_thread_start_and_stop_a_recording(tmp_path
     assert replies["bad"] == {"ok": False, "error": 'record needs "on": true or false'}
     rows = replies["off"]["rows"]
     assert 0 < rows <= pipeline.stats.frames  # about 40: 0.4 s at 100 Hz
-    table = np.loadtxt(os.path.join(replies["on"]["dir"], "shape.csv"), delimiter=",", skiprows=1, ndmin=2)
-    assert table.shape == (rows, len(shape_columns(robot3)))
+    columns = len(shape_columns(robot3))
+    table = np.loadtxt(os.path.join(replies["on"]["dir"], "shape.csv"), delimiter=",", skiprows=1, ndmin=2,
+                       usecols=range(columns))
+    assert table.shape == (rows, columns)
 
 
 def test_recorder_refuses_to_overwrite_a_recording(tmp_path, robot3):
@@ -271,7 +382,7 @@ def test_recorder_refuses_to_overwrite_a_recording(tmp_path, robot3):
 # ---- `snakesense run` in a subprocess ----
 
 def run_cmd(*args):
-    return [sys.executable, "-m", "snakesense.runcmd", *args]
+    return [sys.executable, "-m", "snakesense", *args]
 
 
 def wait_for_line(proc, text, timeout_s=WAIT_S):
@@ -295,15 +406,16 @@ def wait_for_line(proc, text, timeout_s=WAIT_S):
 
 
 def check_record_files(directory, robot):
-    """Every row of both files has the full column count; both are readable; returns the row count."""
+    """Every row of both files has the full column count and a status; both are readable; returns the row count."""
     counts = []
     for name, columns in (("angles.csv", angles_header(robot)), ("shape.csv", shape_columns(robot))):
         text = (directory / name).read_text()
         assert text.endswith("\n")
         lines = text.splitlines()
-        assert lines[0].split(",") == columns
-        assert all(len(line.split(",")) == len(columns) for line in lines[1:])
-        table = np.loadtxt(directory / name, delimiter=",", skiprows=1, ndmin=2)
+        assert lines[0].split(",") == columns + ["status"]
+        assert all(len(line.split(",")) == len(columns) + 1 for line in lines[1:])
+        assert all(re.fullmatch(r"ok|degraded:P\d+(\+P\d+)*", line.rsplit(",", 1)[1]) for line in lines[1:])
+        table = np.loadtxt(directory / name, delimiter=",", skiprows=1, ndmin=2, usecols=range(len(columns)))
         assert np.isfinite(table).all()
         counts.append(len(lines) - 1)
     with read_angles(directory / "angles.csv", robot) as reader:
@@ -358,11 +470,64 @@ def test_run_stops_after_seconds_and_a_replay_without_server_ends_the_run(tmp_pa
                                     "--record", str(tmp_path / "rec"), "--quiet"),
                             capture_output=True, text=True, timeout=WAIT_S)
     assert result.returncode == 0 and result.stderr == ""
-    assert check_record_files(tmp_path / "rec", Robot.from_toml(robot_file)) == 49
+    assert check_record_files(tmp_path / "rec", Robot.from_toml(robot_file)) == 50  # every row
+
+
+def test_a_recording_of_a_realtime_replay_holds_every_row(tmp_path):
+    """`run ROBOT --source replay:angles.csv --record DIR` in real time: one row of the recording
+    per row of the replay, the first and the last included (rows 50 ms apart at 20 Hz ticks:
+    only a stall of a whole period could fold two rows into one frame)."""
+    robot_file = tmp_path / "robot.toml"
+    robot_file.write_text(ROBOT_TOML.format(n=2))
+    robot = Robot.from_toml(robot_file)
+    csv = tmp_path / "angles.csv"
+    t_s = write_angles_csv(csv, 2, seconds=0.6, rate_hz=20.0)
+    result = subprocess.run(run_cmd("run", str(robot_file), "--source", f"replay:{csv}", "--no-server", "--rate", "20",
+                                    "--record", str(tmp_path / "run1")),
+                            capture_output=True, text=True, timeout=WAIT_S)
+    assert result.returncode == 0, result.stderr
+    assert check_record_files(tmp_path / "run1", robot) == len(t_s) == 12
+    assert f"recorded {len(t_s)} rows" in result.stderr
+    with read_angles(tmp_path / "run1" / "angles.csv", robot) as reader:
+        angles = np.concatenate([c.angles for c in reader])
+    np.testing.assert_allclose(angles, sensor_angles(t_s, 3), atol=1e-6)
+
+
+def test_open_without_a_browser_says_so_with_the_address(tmp_path, monkeypatch):
+    """`run --open` where no browser can start (a headless machine): a line saying so, with the
+    viewer's address, even with --quiet; the run goes on."""
+    robot_file = tmp_path / "robot.toml"
+    robot_file.write_text(ROBOT_TOML.format(n=2))
+    csv = tmp_path / "angles.csv"
+    write_angles_csv(csv, 2, seconds=0.3)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["BROWSER"] = str(tmp_path / "no-such-browser")  # webbrowser.open cannot start it: returns False
+    result = subprocess.run(run_cmd("run", str(robot_file), "--source", f"replay:{csv}", "--port", "0", "--open",
+                                    "--seconds", "1", "--quiet"), capture_output=True, text=True, timeout=WAIT_S,
+                            env=env)
+    assert result.returncode == 0, result.stderr
+    url = re.search(r"serving the viewer at (http://\S+)", result.stderr).group(1)
+    assert f"snakesense: --open: no browser found on this machine (no display?); open {url} in a browser " \
+           "yourself" in result.stderr
+
+    import io
+    import webbrowser
+
+    from snakesense.cli.run import run_live
+
+    def fails(url):
+        raise webbrowser.Error("could not locate runnable browser")
+
+    monkeypatch.setattr(webbrowser, "open", fails)
+    out = io.StringIO()
+    run_live(Robot.from_toml(robot_file), f"replay:{csv}", port=0, seconds=0.5, quiet=True, open_browser=True,
+             out=out, title="snakesense demo")
+    assert re.search(r"^snakesense demo: --open: the browser did not start: could not locate runnable browser; "
+                     r"open http://127\.0\.0\.1:\d+/ in a browser yourself$", out.getvalue(), re.M), out.getvalue()
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--calibration", "cal.toml"], "cal.toml: calibration files are not supported yet"),
+    (["--calibration", "cal.toml"], "cal.toml: calibration file not found"),
     (["--estimator", "kalman"], "unknown estimator 'kalman'; available: direct"),
     (["--record", "."], "a recording is already there"),
 ])
@@ -383,7 +548,7 @@ def test_run_refuses_bad_options_with_exit_2(tmp_path, extra, message):
 def test_status_line_shows_rate_latency_sensors_and_g(tmp_path, robot3):
     import io
 
-    from snakesense.runcmd import StatusLine
+    from snakesense.cli.run import StatusLine
 
     csv = tmp_path / "angles.csv"
     write_angles_csv(csv, 3, seconds=0.5)

@@ -18,8 +18,10 @@ import pytest
 
 from snakesense import Robot, _core
 from snakesense.cli import main
-from snakesense.csvio import angles_header, read_angles
-from snakesense.sources import DEG_PER_LSB, ReplaySource, SourceError, dbc_file, open_source
+from snakesense.io.csv import angles_header, read_angles
+from snakesense.sources import DEG_PER_LSB, SourceError, open_source
+from snakesense.sources.can import dbc_file
+from snakesense.sources.replay import ReplaySource
 
 NODES = 11           # the capture: 11 nodes (10 modules) at 100 Hz
 RATE_HZ = 100.0
@@ -308,7 +310,8 @@ def test_convert_names_a_sensor_never_heard_and_leaves_no_output(capture, tmp_pa
 @pytest.mark.parametrize("argv, message", [
     (["convert", "x.csv", "--robot", "R", "-o", "o.csv"], "convert takes a CAN log"),
     (["convert", "x.log", "--robot", "R", "-o", "o.csv", "--rate", "0"], "must be a positive number"),
-    (["record", "--source", "sim", "-o", "x.log"], "record takes a can:, serial: or replay: source"),
+    (["record", "--source", "sim", "-o", "x.log"], "a simulated source needs a robot description"),
+    (["record", "--source", "udp:x", "-o", "x.log"], "unknown source"),
     (["record", "--source", "can:virtual:x", "-o", "x.txt"], "a CAN recording is a python-can log"),
     (["record", "--source", "serial:/dev/null", "-o", "x.log"], "name it *.wt901"),
     (["record", "--source", "replay:in.csv", "-o", "x.log"], "record takes a CAN log replay"),
@@ -361,7 +364,7 @@ def _wait_for_line(proc, text, timeout_s=WAIT_S):
 def test_a_signal_leaves_a_complete_readable_recording(capture, tmp_path, suffix, signum):
     _, log = capture
     out = tmp_path / f"stopped{suffix}"
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.cli", "record", "--source", f"replay:{log}",
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "record", "--source", f"replay:{log}",
                              "-o", str(out)], stderr=subprocess.PIPE, text=True)
     try:
         _wait_for_line(proc, "Ctrl-C to stop")
@@ -396,7 +399,7 @@ def test_angles_csv_replays_as_samples(tmp_path):
 
 
 def test_wt901_capture_replays_and_converts(tmp_path, capsys):
-    from snakesense.wt901capture import Wt901CaptureWriter
+    from snakesense.io.wt901capture import Wt901CaptureWriter
 
     robot = Robot(modules=1)
     robot_file = tmp_path / "r.toml"

@@ -1,4 +1,4 @@
-"""The API server (snakesense.server): schemas of /api/robot, /api/frame and /ws, control messages,
+"""The API server (snakesense.live.server): schemas of /api/robot, /api/frame and /ws, control messages,
 the token on non-loopback binds, the WebSocket Origin check, static files; and `snakesense run` serving."""
 
 import asyncio
@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 from snakesense import FrameAssembler, Robot, Sensor, Tool
-from snakesense.pipeline import DirectEstimator, Result
-from snakesense.server import (API_VERSION, FrameEncoder, Server, _Client, encode_frame, frame_message, is_loopback,
+from snakesense.estimators import DirectEstimator
+from snakesense.live.pipeline import Result
+from snakesense.live.server import (API_VERSION, FrameEncoder, Server, _Client, encode_frame, frame_message, is_loopback,
                                paused_copy)
 
 WAIT_S = 20.0
@@ -61,7 +62,7 @@ class Frames:
             self.assembler.add(Sample(self.t_s - 0.002, p, "euler", a, None, 0))
         frame = self.assembler.frame(self.t_s)
         self.estimator.estimate(frame, self.shape)
-        return Result(frame, self.shape, 0.5, time.monotonic())
+        return Result(frame, self.shape, 0.5, time.monotonic(), False, run_s=self.t_s - 10.0)  # the run started at 10 s
 
 
 @pytest.fixture
@@ -71,7 +72,10 @@ def server(robot):
     def control(command):
         future = Future()
         replies.append(command)
-        future.set_result({"ok": True, "recording": command["on"], "dir": "/tmp/x"})
+        if command["cmd"] == "calibrate":  # the pipeline's reply when the robot moved
+            future.set_result({"ok": False, "error": "the robot was not still"})
+        else:
+            future.set_result({"ok": True, "recording": command["on"], "dir": "/tmp/x"})
         return future
 
     srv = Server(robot, host="127.0.0.1", port=0, rate_hz=100.0, control=control)
@@ -133,10 +137,11 @@ def test_api_frame_is_503_before_the_first_frame_then_the_latest(server, robot):
     status, headers, body = get(server.base_url + "api/frame")
     assert status == 200 and headers["Cache-Control"] == "no-store"
     doc = strict_json(body)
-    assert set(doc) == {"t_s", "seq", "joints_deg", "platforms", "g", "sensors", "latency_ms", "degraded", "paused",
-                        "recording"}
+    assert set(doc) == {"t_s", "run_s", "seq", "joints_deg", "platforms", "g", "sensors", "latency_ms", "degraded",
+                        "paused", "recording"}
     shape = result.shape
     assert doc["seq"] == 2 and doc["t_s"] == pytest.approx(result.frame.t_s, abs=1e-6)
+    assert doc["run_s"] == pytest.approx(result.run_s, abs=1e-6) and doc["run_s"] < 1.0 < doc["t_s"]
     assert np.allclose(doc["joints_deg"], shape.joint_deg, atol=1e-6) and len(doc["joints_deg"]) == 3
     assert len(doc["platforms"]) == 3
     assert np.allclose([p["xyz_mm"] for p in doc["platforms"]], shape.platform_xyz_mm, atol=1e-6)
@@ -277,12 +282,12 @@ def test_ws_control_messages_and_their_replies(server, robot):
     out = run_async(ws_session(server.base_url + "ws", script))
     assert out["pause"] == {"reply": "pause", "ok": True, "paused": True}
     assert out["paused_frame"]["seq"] == out["first"]["seq"] and out["paused_frame"]["paused"] is True
-    assert out["calibrate"] == {"reply": "calibrate", "ok": False, "error": "calibration is not available yet"}
+    assert out["calibrate"] == {"reply": "calibrate", "ok": False, "error": "the robot was not still"}
     assert out["api_paused"]["seq"] == 0 and out["api_paused"]["paused"] is True
     assert out["resume"] == {"reply": "resume", "ok": True, "paused": False}
     assert out["after"]["seq"] == 4 and out["after"]["paused"] is False  # frames 1..3 came while paused
     assert out["record"] == {"reply": "record", "ok": True, "recording": True, "dir": "/tmp/x"}
-    assert server.commands == [{"cmd": "record", "on": True}]
+    assert server.commands == [{"cmd": "calibrate"}, {"cmd": "record", "on": True}]
     assert out["record_bad"]["ok"] is False and "on" in out["record_bad"]["error"]
     assert out["unknown"]["reply"] == "jump" and out["unknown"]["ok"] is False
     assert "known: pause, resume, record, calibrate" in out["unknown"]["error"]
@@ -428,7 +433,7 @@ def test_run_serves_the_api_and_records_on_command_then_stops_on_sigterm(tmp_pat
     robot_file.write_text(ROBOT_TOML)
     csv = tmp_path / "angles.csv"
     t_s = write_angles_csv(csv, 4, seconds=60.0)
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.runcmd", "run", str(robot_file), "--source",
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "run", str(robot_file), "--source",
                              f"replay:{csv}", "--port", "0", "--seconds", "60"], cwd=tmp_path,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
@@ -471,7 +476,7 @@ def test_run_serves_the_api_and_records_on_command_then_stops_on_sigterm(tmp_pat
 
 
 def test_demo_serves_the_simulated_10_module_robot_and_stops_after_seconds(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.runcmd", "demo", "--port", "0", "--seconds", "6"],
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "demo", "--port", "0", "--seconds", "6"],
                             cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         fd, data, url = proc.stderr.fileno(), b"", None

@@ -17,12 +17,13 @@ import pytest
 
 from snakesense import Robot, Sensor
 from snakesense.cli import main
-from snakesense.serial_source import SerialSource
-from snakesense.sim.cli_simulate import simulate
+from snakesense.sim.simulate import simulate
 from snakesense.sim.live import CanTransmitter, PtyTransmitter, play, raw_words
 from snakesense.sim.motion import make_motion
 from snakesense.sim.sensors import SensorNetwork, SensorProfile
-from snakesense.sources import DEG_PER_LSB, QUATERNION_PER_LSB, CanSource, SourceError, open_source
+from snakesense.sources import DEG_PER_LSB, QUATERNION_PER_LSB, SourceError, open_source
+from snakesense.sources.can import CanSource
+from snakesense.sources.serialport import SerialSource
 
 WAIT_S = 30.0  # upper bound of every wait
 
@@ -208,7 +209,7 @@ def test_simulate_to_serial_prints_the_ports_and_sends_the_simulated_angles(robo
     robot = Robot.from_toml(robot_file)
     seconds, seed = 20, 4  # longer than the test reads: it ends the command with Ctrl-C (SIGINT)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "snakesense.cli", "simulate", str(robot_file), "--seconds",
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "simulate", str(robot_file), "--seconds",
                              str(seconds), "--seed", str(seed), "--to", "serial"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     lines: queue.Queue = queue.Queue()
@@ -257,7 +258,7 @@ def test_simulate_to_udp_multicast_reaches_another_process(robot_file):
 
     def start():
         source = open_source(f"can:udp_multicast:{GROUP}", robot)
-        proc = subprocess.Popen([sys.executable, "-m", "snakesense.cli", "simulate", str(robot_file), "--seconds",
+        proc = subprocess.Popen([sys.executable, "-m", "snakesense", "simulate", str(robot_file), "--seconds",
                                  str(seconds), "--seed", str(seed), "--quiet", "--to", f"can:udp_multicast:{GROUP}"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         return source, proc
@@ -277,3 +278,47 @@ def test_simulate_to_udp_multicast_reaches_another_process(robot_file):
             proc.wait(WAIT_S)
     sim = simulate(robot, seconds=seconds, seed=seed)
     assert received_per_platform(samples) == expected_per_platform(sim.recording)
+
+
+# ---- record --source sim: the simulated network's CAN frames to a log (SimBus) ----
+
+def test_record_of_a_fast_sim_source_holds_the_frames_simulate_writes(robot_file, robot, tmp_path):
+    """`record --source sim:MOTION --fast` records what `simulate -o capture.log` writes: the same frames
+    at the same times (the source simulates in chunks; cut anywhere, the samples are the same)."""
+    import can
+
+    recorded, written = tmp_path / "recorded.log", tmp_path / "written.log"
+    assert main(["record", "--source", "sim:arbitrary", "--robot", str(robot_file), "--seconds", "1.5", "--fast",
+                 "-o", str(recorded), "--quiet"]) == 0
+    assert main(["simulate", str(robot_file), "--motion", "arbitrary", "--seconds", "1.5", "-o", str(written),
+                 "--quiet"]) == 0
+    frames = [[(m.timestamp, m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(p))]
+              for p in (recorded, written)]
+    assert len(frames[0]) > 700 and frames[0] == frames[1]
+
+
+def test_record_of_a_real_time_sim_source_stamps_frames_like_a_bus_and_converts(robot_file, robot, tmp_path, capsys):
+    import can
+
+    log, angles = tmp_path / "capture.blf", tmp_path / "angles.csv"
+    before = time.time()
+    assert main(["record", "--source", "sim", "--robot", str(robot_file), "--seconds", "1", "-o", str(log)]) == 0
+    after = time.time()
+    assert "recording sim to" in capsys.readouterr().err
+    messages = list(can.LogReader(str(log)))
+    stamps = np.array([m.timestamp for m in messages])
+    assert 300 < len(messages) <= 520  # 5 sensors at 100 Hz for about a second
+    assert before <= stamps[0] and stamps[-1] <= after and np.all(np.diff(stamps) >= 0)  # wall clock, in order
+    assert {m.arbitration_id for m in messages} == {0x100 + node for node in range(robot.sensor_count)}
+    assert main(["convert", str(log), "--robot", str(robot_file), "-o", str(angles), "--quiet"]) == 0
+    assert len(angles.read_text().splitlines()) > 50
+
+
+def test_record_of_a_sim_source_needs_the_robot_and_a_can_log(robot_file, tmp_path, capsys):
+    assert main(["record", "--source", "sim", "--seconds", "1", "-o", str(tmp_path / "x.log")]) == 2
+    assert "needs a robot description (--robot ROBOT.toml)" in capsys.readouterr().err
+    assert main(["record", "--source", "sim", "--robot", str(robot_file), "-o", str(tmp_path / "x.wt901")]) == 2
+    assert "a CAN recording is a python-can log" in capsys.readouterr().err
+    assert main(["record", "--source", "sim:wiggle", "--robot", str(robot_file), "-o", str(tmp_path / "x.log")]) == 2
+    assert "unknown motion 'wiggle'" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["robot.toml"]

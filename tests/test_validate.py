@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from snakesense import Robot
-from snakesense import report as report_module
-from snakesense import validate
 from snakesense.cli import main
-from snakesense.csvio import ShapeWriter, angles_header, format_csv_rows, quaternion_columns, shape_columns
+from snakesense.io.csv import ShapeWriter, angles_header, format_csv_rows, quaternion_columns, shape_columns
 from snakesense.sim.motion import make_motion
 from snakesense.sim.virtual import VirtualRobot, quaternion_from_rotation, rotation_from_rpy_deg, rpy_deg_from_rotation
+from snakesense.validate import hil as validate
+from snakesense.validate import report as report_module
 
 # Pinocchio (the virtual model) and matplotlib (the figures) are needed: no skipping, CI must run these.
 
@@ -66,7 +66,9 @@ def shape_rows(t_s, joint_deg, xyz_mm, rpy_deg):
 
 
 def write_shape(path, robot, table):
-    path.write_text(",".join(shape_columns(robot)) + "\n" + format_csv_rows(table, trim_first_column=True).decode())
+    """A SHAPE.csv without the twist columns (as written before they were added): still read."""
+    path.write_text(",".join(shape_columns(robot, twist=False)) + "\n"
+                    + format_csv_rows(table, trim_first_column=True).decode())
     return path
 
 
@@ -115,7 +117,7 @@ def test_noise_free_algorithm_and_virtual_model_agree_to_1e_9(tmp_path, robot_fi
     worst = max(errors.items(), key=lambda kv: kv[1])
     assert worst[1] < 1e-9, worst
     s = r["hil"]["summary"]
-    for key in ("max_joint_error_deg", "max_position_error_mm", "max_distance_mm", "max_orientation_error_deg",
+    for key in ("max_joint_error_deg", "max_position_error_mm", "max_distance_mm", "max_euler_error_deg",
                 "max_rotation_error_deg"):
         assert 0 <= s[key]["value"] < 1e-9
     assert r["hil"]["agreement"]["within_tolerance"] is True
@@ -199,6 +201,19 @@ def test_injected_joint_offset_is_named_with_the_position_errors_the_geometry_gi
     assert run_hil(robot_file, angles, tmp_path / "report2", "--shape", shape, "--check") == 1
 
 
+def test_a_recordings_shape_csv_with_twist_and_status_columns_is_read(tmp_path, robot_file, robot):
+    """shape.csv of `snakesense run --record`: SHAPE.csv's columns with the twist, and a text status last."""
+    t_s, _, world = true_motion(robot)
+    angles = write_angles(tmp_path / "angles.csv", robot, t_s, world)
+    assert main(["shape", str(robot_file), str(angles), "-o", str(tmp_path / "all.csv"), "--quiet"]) == 0
+    lines = (tmp_path / "all.csv").read_text().splitlines()
+    assert lines[0].split(",")[-robot.modules:] == [f"j{j}_twist_deg" for j in range(1, robot.modules + 1)]
+    status = ["status"] + ["ok" if k % 7 else "degraded:P1+P3" for k in range(len(lines) - 1)]
+    (tmp_path / "rec.csv").write_text("\n".join(f"{line},{s}" for line, s in zip(lines, status)) + "\n")
+    assert run_hil(robot_file, angles, tmp_path / "report", "--shape", tmp_path / "rec.csv") == 0
+    assert max(all_errors(load(tmp_path / "report")["hil"]).values()) < 1e-6
+
+
 def test_shape_at_a_lower_rate_is_matched_by_time(tmp_path, robot_file, robot):
     """A SHAPE.csv from an MCU running at a fifth of the sensor rate (the paper: 20 Hz of 100 Hz)."""
     t_s, _, world = true_motion(robot)
@@ -220,7 +235,7 @@ def test_truth_statistics_against_known_truth(tmp_path, robot_file, robot):
     t_s, joint_deg, world = true_motion(robot)
     angles = write_angles(tmp_path / "angles.csv", robot, t_s, world)
     truth = truth_table(robot, t_s, joint_deg)
-    columns = shape_columns(robot)
+    columns = shape_columns(robot, twist=False)
     shifted = truth.copy()
     shifted[:, columns.index("p3_x_mm")] += 2.0          # the estimate is 2 mm short in P3 x
     shifted[:, columns.index("j1_y_deg")] -= 0.25        # and 0.25 deg over in joint 1 theta_y
@@ -238,7 +253,8 @@ def test_truth_statistics_against_known_truth(tmp_path, robot_file, robot):
     assert (j1y["mean"], j1y["mae"], j1y["max"]) == pytest.approx((0.25, 0.25, 0.25), abs=1e-6)
     gyaw = acc["bodies"][-1]["yaw_deg"]
     assert (gyaw["mean"], gyaw["mae"], gyaw["max"]) == pytest.approx((0.5, 0.5, 0.5), abs=1e-6)
-    true_yaw = np.unwrap(truth[:, columns.index("g_yaw_deg")], period=360)
+    true_yaw = truth[:, columns.index("g_yaw_deg")]
+    assert 0 < gyaw["range"] < 180 and np.ptp(true_yaw) < 180  # no wrap in this motion: the plain max - min
     assert gyaw["range"] == pytest.approx(np.ptp(true_yaw), abs=1e-6)
     others = {key: v for key, v in all_errors(acc).items()
               if key not in {("p3", "x_mm"), ("p3", "distance_mm"), ("j1", "theta_y_deg"), ("g", "yaw_deg"),
@@ -384,7 +400,7 @@ def test_errors_exit_2_and_write_nothing(tmp_path, robot_file, robot, capsys):
 
     fails(tmp_path / "nope.csv", expect=r"nope\.csv: angles file not found")
     fails(angles, "--truth", tmp_path / "nope.csv", expect=r"nope\.csv: --truth file not found")
-    header = ",".join(shape_columns(robot))
+    header = ",".join(shape_columns(robot, twist=False))
     body = format_csv_rows(truth, trim_first_column=True).decode().splitlines()
     bad = tmp_path / "bad.csv"
     cells = body[2].split(",")
@@ -485,3 +501,137 @@ def test_command_line_help_and_usage(capsys):
     with pytest.raises(SystemExit) as e:
         main(["validate"])
     assert e.value.code == 2
+
+
+# ---- orientation errors: rotation angle, wrapping, ranges ----
+
+def test_wrap_deg_is_half_open_at_minus_180_and_exact_for_small_differences():
+    from snakesense.model.rotations import wrap_deg
+
+    d = np.array([180.0, -180.0, 540.0, -540.0, 190.0, -190.0, 359.5, -359.5, 0.0, 1e-14, -3e-15, 179.999])
+    want = np.array([180.0, 180.0, 180.0, 180.0, -170.0, 170.0, -0.5, 0.5, 0.0, 1e-14, -3e-15, 179.999])
+    got = wrap_deg(d)
+    assert np.all((got > -180.0) & (got <= 180.0))
+    assert got[:2].tolist() == [180.0, 180.0]
+    assert got[8:].tolist() == want[8:].tolist()  # exactly: rounding errors of 1e-14 are not quantised
+    assert got == pytest.approx(want, abs=1e-12)
+    assert validate.wrap_deg is wrap_deg
+
+
+def test_angle_range_is_the_shortest_arc_holding_every_value():
+    assert validate.angle_range_deg(np.array([170.0, 175.0, -175.0, -170.0])) == pytest.approx(20.0)
+    assert validate.angle_range_deg(np.array([-30.0, 10.0, 45.0])) == pytest.approx(75.0)
+    assert validate.angle_range_deg(np.array([12.5, 12.5])) == 0.0
+    turning = np.linspace(-180.0, 605.7, 5000)          # an unwrapped roll that turned 785.7 deg
+    wrapped = validate.wrap_deg(turning)
+    assert np.ptp(np.unwrap(wrapped, period=360.0)) == pytest.approx(785.7)  # what version 1 reported
+    assert 359.0 < validate.angle_range_deg(wrapped) <= 360.0
+
+
+def gimbal_series(label, pitch_deg, twist_deg):
+    """One body at pitch ``pitch_deg`` whose orientation is turned by ``twist_deg`` about its own z axis."""
+    from snakesense.model.rotations import euler_deg_from_matrix, matrix_from_euler_deg
+
+    frames = len(pitch_deg)
+    base = matrix_from_euler_deg(np.stack([np.full(frames, 10.0), pitch_deg, np.full(frames, -40.0)], axis=-1))
+    turn = matrix_from_euler_deg(np.stack([np.zeros(frames), np.zeros(frames), twist_deg], axis=-1))
+    m = (base @ turn)[:, None].repeat(2, axis=1)  # P1 and G
+    return validate.Series(label, np.zeros((frames, 1, 2)), np.zeros((frames, 2, 3)), euler_deg_from_matrix(m), m)
+
+
+def test_headline_is_the_rotation_angle_not_a_gimbal_lock_euler_artefact():
+    t_s = np.arange(50) / 50.0
+    pitch = np.linspace(60.0, 89.8, 50)                 # towards gimbal lock
+    truth = gimbal_series("truth", pitch, np.zeros(50))
+    estimate = gimbal_series("estimate", pitch, np.full(50, 2.0))   # 2 deg off, everywhere
+    c = validate.compare(estimate, truth, t_s, 1)
+    s = c["summary"]
+    assert s["max_rotation_error_deg"]["value"] == pytest.approx(2.0, abs=1e-9)
+    assert s["max_euler_error_deg"]["value"] > 20.0     # roll and yaw of a 2 deg turn near pitch 90
+    assert s["max_euler_error_deg"]["reference_pitch_deg"] == pytest.approx(89.8, abs=1e-6)
+    line = validate.summary_lines({"accuracy": c})[0]
+    assert "max orientation error 2 deg (P1, rotation angle)" in line, line
+    assert f"{s['max_euler_error_deg']['value']:.3g}" not in line
+    page = report_module._summary(c)
+    assert "largest orientation error: <b>2 deg</b> on P1" in page and "near gimbal lock" in page
+
+
+# ---- the figures answer their questions ----
+
+def wrapping_series(label, frames, turn_deg):
+    """One platform (and G) whose yaw turns through +-180 deg, turned by ``turn_deg`` about its own x axis."""
+    from snakesense.model.rotations import euler_deg_from_matrix, matrix_from_euler_deg
+
+    yaw = validate.wrap_deg(np.linspace(120.0, 260.0, frames))
+    base = matrix_from_euler_deg(np.stack([np.full(frames, 5.0), np.full(frames, 20.0), yaw], axis=-1))
+    m = (base @ matrix_from_euler_deg(np.array([turn_deg, 0.0, 0.0])))[:, None].repeat(2, axis=1)
+    joint = np.stack([np.linspace(-10, 10, frames), np.full(frames, 3.0 + turn_deg)], axis=-1)[:, None]
+    xyz = np.stack([np.zeros(frames), np.zeros(frames), np.full(frames, 50.0 + turn_deg)], axis=-1)[:, None]
+    return validate.Series(label, joint, xyz.repeat(2, axis=1), euler_deg_from_matrix(m), m)
+
+
+@pytest.mark.parametrize("turn_deg", [1e-12, 0.5])   # HIL-sized and accuracy-sized differences
+def test_figures_show_both_curves_wrapped_angles_log_errors_and_the_rotation_angle(turn_deg):
+    import matplotlib.pyplot as plt
+
+    frames = 900
+    t_s = np.arange(frames) / 100.0
+    ref, subject = wrapping_series("virtual model", frames, 0.0), wrapping_series("snakesense", frames, turn_deg)
+    c = validate.compare(subject, ref, t_s, 1)
+    c["agreement"] = validate.agreement(c, 1e-6, 1e-6)
+    fig = report_module.make_figure("orientations", "hil", t_s, subject, ref, c)
+    try:
+        axes = {ax.get_label(): ax for ax in fig.axes}
+        # row 1: no line jumps across the plot where the yaw wraps; reference thick and pale under a thin line
+        yaw = axes["signal:yaw_deg"]
+        assert len(yaw.lines) == 2
+        for line in yaw.lines:
+            y = np.asarray(line.get_ydata(), dtype=float)
+            steps = np.abs(np.diff(y))
+            assert np.nanmax(steps) < 10.0, "a wrap streak from +180 to -180"
+            assert np.isnan(y).any()  # the line is broken where the yaw wraps
+        ref_line, subject_line = yaw.lines
+        assert ref_line.get_linewidth() >= 3 * subject_line.get_linewidth()
+        assert ref_line.get_alpha() < 0.5 and ref_line.get_zorder() < subject_line.get_zorder()
+        # row 2: errors on a log scale; the rotation angle beside roll, pitch, yaw
+        for key in ("roll_deg", "pitch_deg", "yaw_deg", "rotation_deg"):
+            assert axes[f"error:{key}"].get_yscale() == "log", key
+        rotation = np.asarray(axes["error:rotation_deg"].lines[0].get_ydata(), dtype=float)
+        # independently: the angle of ref^T subject from its trace
+        rt = np.einsum("tji,tjk->tik", ref.p0_from_body[:, 0], subject.p0_from_body[:, 0])
+        angle = np.degrees(np.arccos(np.clip((np.trace(rt, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        assert np.nanmax(rotation) == pytest.approx(turn_deg, rel=1e-3 if turn_deg > 1e-6 else 0.5)
+        if turn_deg > 1e-6:
+            assert np.nanmax(rotation) == pytest.approx(angle.max(), rel=1e-6)
+        lo, hi = axes["error:rotation_deg"].get_ylim()
+        assert lo < np.nanmin(rotation) and np.nanmax(rotation) < hi and hi / lo >= 100
+        # row 3: MAE and max bars of report.json's numbers, and the --check tolerance
+        bars = axes["bars:rotation_deg"]
+        heights = [p.get_height() for p in bars.patches]
+        assert heights == pytest.approx([c["bodies"][0]["rotation_deg"]["mae"], c["bodies"][1]["rotation_deg"]["mae"],
+                                         c["bodies"][0]["rotation_deg"]["max"], c["bodies"][1]["rotation_deg"]["max"]])
+        assert any(np.allclose(line.get_ydata(), 1e-6) for line in bars.lines)
+    finally:
+        plt.close(fig)
+
+
+def test_figures_draw_at_most_five_curves_over_time_and_every_joint_in_the_bars():
+    import matplotlib.pyplot as plt
+
+    robot = Robot(20, 20.0, 20.0, joint_limit_deg=40.0)
+    t_s, joint_deg = make_motion(robot, "random", 2.0, 50.0, 1)
+    truth = robot.forward(joint_deg)
+    estimate = robot.forward(joint_deg + 0.2)
+    series = [validate.Series(label, s.joint_deg.copy(), s.xyz_mm.copy(), s.rpy_deg.copy(), s.p0_from_body.copy())
+              for label, s in (("estimate", estimate), ("truth", truth))]
+    c = validate.compare(*series, np.asarray(t_s), robot.modules)
+    fig = report_module.make_figure("joints", "accuracy", np.asarray(t_s), *series, c)
+    try:
+        axes = {ax.get_label(): ax for ax in fig.axes}
+        assert len(axes["signal:theta_x_deg"].lines) == 2 * 5
+        assert len(axes["error:theta_x_deg"].lines) == 5
+        assert len(axes["bars:theta_x_deg"].patches) == 2 * 20
+        assert [t.get_text() for t in axes["bars:theta_x_deg"].get_xticklabels()] == [str(j) for j in range(1, 21)]
+        assert "joint 1, joint 6, joint 11, joint 15, joint 20 of the 20 joints" in fig._suptitle.get_text()
+    finally:
+        plt.close(fig)

@@ -1,7 +1,7 @@
 #!/usr/bin/env node
 // A stand-in for `snakesense run` speaking the server API v1 (docs/api.md): /api/robot,
 // /api/frame, /ws with pause/resume/record/calibrate, and the built viewer from
-// ../src/snakesense/static. For developing and looking at the viewer without the Python
+// ../src/snakesense/live/static. For developing and looking at the viewer without the Python
 // pipeline: the robot moves by its own smooth joint trajectories (forward kinematics here,
 // in the conventions of docs/conventions.md), with made-up sensor health.
 //
@@ -26,7 +26,7 @@ const { values: opt } = parseArgs({
     "tool-z": { type: "string", default: "40" },
     "joint-order": { type: "string", default: "yx" },
     token: { type: "string" },
-    static: { type: "string", default: fileURLToPath(new URL("../../src/snakesense/static/", import.meta.url)) },
+    static: { type: "string", default: fileURLToPath(new URL("../../src/snakesense/live/static/", import.meta.url)) },
     "stale-sensor": { type: "string" }, // this sensor goes stale for 2 s every 8 s
     "missing-sensor": { type: "string" }, // this sensor is never heard (NaN above it)
     "twist-sensor": { type: "string" }, // this sensor shows a large twist (disturbed heading)
@@ -110,7 +110,8 @@ function makeFrame() {
     g.rpy_deg = [null, null, null];
   }
   return {
-    t_s: r6(t_s), seq: seq++, joints_deg, platforms, g, sensors,
+    // t_s on a source clock that did not start at 0 (like time.monotonic()); run_s since the start
+    t_s: r6(5000 + t_s), run_s: r6(t_s), seq: seq++, joints_deg, platforms, g, sensors,
     latency_ms: r6(0.2 + 0.1 * rand()), degraded: sensors.some((s) => s.status !== "ok"), paused, recording,
   };
 }
@@ -173,7 +174,11 @@ server.on("upgrade", (req, socket, head) => {
       } else if (cmd.cmd === "record") {
         recording = cmd.on === true;
         reply({ ok: true, recording, dir: "/tmp/mock-recording" });
-      } else if (cmd.cmd === "calibrate") reply({ ok: false, error: "calibration is not available yet" });
+      } else if (cmd.cmd === "calibrate") {
+        // like the server: the reply when the frames are in (here at once), the twist before and after
+        const twist = (k) => Array.from({ length: n }, (_, j) => k * (j % 3) * 0.5);
+        reply({ ok: true, file: "/tmp/mock-recording/calibration-mock.toml", frames: 300, twist_before_deg: twist(1), twist_after_deg: twist(0) });
+      }
       else reply({ ok: false, error: `unknown command ${JSON.stringify(cmd.cmd)}` });
     });
   });

@@ -19,6 +19,15 @@ export function age(ms: number | null): string {
   return `${Math.round(ms / 60_000)} min`;
 }
 
+/** Time since the run started: "12.3 s", then "14:04", then "1:02:03"; DASH when unknown. */
+export function runTime(s: number | null | undefined): string {
+  if (s === null || s === undefined || !Number.isFinite(s) || s < 0) return DASH;
+  if (s < 60) return `${s.toFixed(1)} s`;
+  const whole = Math.floor(s), sec = whole % 60, min = Math.floor(whole / 60) % 60, h = Math.floor(whole / 3600);
+  const ss = String(sec).padStart(2, "0");
+  return h > 0 ? `${h}:${String(min).padStart(2, "0")}:${ss}` : `${min}:${ss}`;
+}
+
 export type RowState = "ok" | "stale" | "missing" | "twist";
 
 /**
@@ -47,6 +56,18 @@ export function healthCounts(sensors: readonly SensorHealth[], twistWarnDeg: num
 /** "P3, P7" of the sensors not ok, or "" when all are. */
 export function namesNotOk(sensors: readonly SensorHealth[]): string {
   return sensors.filter((s) => s.status !== "ok").map((s) => `P${s.platform}`).join(", ");
+}
+
+/** A live calibration's progress as one line for the message area. */
+export function calibrationProgressText(c: { done_s: number; total_s: number }): string {
+  return `calibrate: hold the robot still in the reference pose: ${c.done_s.toFixed(1)} of ${c.total_s} s`;
+}
+
+/** The reply of the calibrate command: the twist of each joint before and after, and the file. */
+export function calibrateText(reply: { ok: boolean; error?: unknown; [k: string]: unknown }): string {
+  if (!reply.ok) return replyText("calibrate", reply);
+  const list = (v: unknown) => (Array.isArray(v) ? v.map((x) => fixed(typeof x === "number" ? x : null, 2)).join(" ") : DASH);
+  return `calibrate: applied; twist per joint before ${list(reply.twist_before_deg)} deg, after ${list(reply.twist_after_deg)} deg; wrote ${String(reply.file)}`;
 }
 
 /** The reply of a control command as one line for the message area. */

@@ -58,13 +58,17 @@ describe("parseFrame", () => {
     expect(f.sensors[2].age_ms).toBeNull();
   });
 
-  it("fills the optional flags and latency when absent", () => {
+  it("fills the optional flags, latency and run time when absent", () => {
     const j = frameJson();
     delete j.paused;
     delete j.recording;
     delete j.latency_ms;
+    delete j.run_s; // a server from before run_s
     const f = parseFrame(j, 2);
-    expect([f.paused, f.recording, f.latency_ms]).toEqual([false, false, null]);
+    expect([f.paused, f.recording, f.latency_ms, f.run_s]).toEqual([false, false, null, null]);
+    expect(checkFrame(frameJson(), 2).run_s).toBe(1.23);
+    expect(parseFrame(frameJson(), 2).run_s).toBe(1.23);
+    expect(errorOf(() => parseFrame({ ...frameJson(), run_s: "1" }, 2))).toBe('run_s: expected a finite number, got "1"');
   });
 
   it("refuses frames of another size or with wrong types, naming the field", () => {
@@ -87,6 +91,15 @@ describe("parseFrame", () => {
 });
 
 describe("parseMessage", () => {
+  it("a frame may carry a live calibration's progress; a bad one is named", () => {
+    const f = frameJson(3) as Record<string, unknown>;
+    f.calibration = { state: "hold still", done_s: 1.5, total_s: 3 };
+    const m = parseMessage(JSON.stringify(f), 2);
+    expect(m.kind === "frame" && m.frame.calibration).toEqual({ state: "hold still", done_s: 1.5, total_s: 3 });
+    f.calibration = { state: "hold still", done_s: "1.5", total_s: 3 };
+    expect(errorOf(() => parseMessage(JSON.stringify(f), 2))).toMatch(/^calibration: /);
+  });
+
   it("tells frames from command replies", () => {
     const m = parseMessage(JSON.stringify(frameJson(3)), 2);
     expect(m.kind === "frame" && m.frame.seq).toBe(3);

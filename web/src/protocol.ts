@@ -46,7 +46,8 @@ export interface SensorHealth {
  * (null in the JSON); the pipeline masks a missing sensor's joints and every pose above it.
  */
 export interface Frame {
-  t_s: number;
+  t_s: number; // on the source's clock (a replay's timestamps, the machine's monotonic clock live)
+  run_s: number | null; // seconds since the run started (null from a server that does not send it)
   seq: number;
   joints_deg: [number, number][]; // [theta_x, theta_y] per joint 1..n
   platforms: Pose[]; // P1..Pn
@@ -56,6 +57,14 @@ export interface Frame {
   degraded: boolean;
   paused: boolean;
   recording: boolean;
+  calibration?: CalibrationProgress; // present while a live calibration collects frames (docs/api.md)
+}
+
+/** A live calibration's progress, in the frames while it runs: hold still for total_s. */
+export interface CalibrationProgress {
+  state: string;
+  done_s: number;
+  total_s: number;
 }
 
 export interface Reply {
@@ -198,7 +207,7 @@ const STATUSES: readonly string[] = ["ok", "stale", "missing"];
 
 /**
  * A frame (GET /api/frame or a /ws message) of a robot with `modules` modules, checked and
- * normalised in place (null numbers -> NaN, absent flags -> false, absent ages -> null).
+ * normalised in place (null numbers -> NaN, absent flags -> false, absent ages and run_s -> null).
  * The check of every message runs without building strings (frameIsValid); only a bad
  * frame is walked again by checkFrame to name the field at fault.
  */
@@ -211,6 +220,7 @@ export function parseFrame(json: unknown, modules: number): Frame {
 export function checkFrame(json: unknown, modules: number): Frame {
   const o = object(json, "frame");
   num(field(o, "t_s", ""), "t_s");
+  o.run_s = numOrNull(o.run_s, "run_s");
   int(field(o, "seq", ""), "seq", 0);
   const joints = array(field(o, "joints_deg", ""), "joints_deg", modules);
   for (let j = 0; j < modules; j++) numbersOrNaN(joints[j], `joints_deg[${j}]`, 2);
@@ -231,6 +241,7 @@ export function checkFrame(json: unknown, modules: number): Frame {
   o.degraded = optBool(o, "degraded", "");
   o.paused = optBool(o, "paused", "");
   o.recording = optBool(o, "recording", "");
+  if (!calibrationIsValid(o.calibration)) throw new ProtocolError("calibration", "expected {state, done_s, total_s} with finite numbers");
   return o as unknown as Frame;
 }
 
@@ -277,7 +288,7 @@ function fixFlag(o: Obj, key: string): boolean {
 export function frameIsValid(json: unknown, modules: number): boolean {
   if (!isObj(json)) return false;
   const o = json;
-  if (!isFiniteNum(o.t_s) || !Number.isInteger(o.seq) || (o.seq as number) < 0) return false;
+  if (!isFiniteNum(o.t_s) || !fixNumOrNull(o, "run_s") || !Number.isInteger(o.seq) || (o.seq as number) < 0) return false;
   const joints = o.joints_deg, platforms = o.platforms, sensors = o.sensors;
   if (!Array.isArray(joints) || joints.length !== modules) return false;
   for (let j = 0; j < modules; j++) if (!fixNumbers(joints[j], 2)) return false;
@@ -291,7 +302,12 @@ export function frameIsValid(json: unknown, modules: number): boolean {
     if (s.status !== "ok" && s.status !== "stale" && s.status !== "missing") return false;
     if (!fixNumOrNull(s, "age_ms") || !fixNumOrNull(s, "twist_deg")) return false;
   }
-  return fixNumOrNull(o, "latency_ms") && fixFlag(o, "degraded") && fixFlag(o, "paused") && fixFlag(o, "recording");
+  return fixNumOrNull(o, "latency_ms") && fixFlag(o, "degraded") && fixFlag(o, "paused") && fixFlag(o, "recording") && calibrationIsValid(o.calibration);
+}
+
+/** Absent, or a calibration progress with finite done_s and total_s. */
+function calibrationIsValid(c: unknown): boolean {
+  return c === undefined || (isObj(c) && typeof c.state === "string" && isFiniteNum(c.done_s) && isFiniteNum(c.total_s));
 }
 
 /** One /ws text message: a frame, or the reply to a control command. */

@@ -31,8 +31,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ..robot import Robot
-from ..sources import DEG_PER_LSB, QUATERNION_PER_LSB, Sample
+from ..model import Robot
+from ..sources.base import DEG_PER_LSB, QUATERNION_PER_LSB, Sample
 from .virtual import VirtualRobot, quaternion_from_rotation, rotation_from_rpy_deg, rpy_deg_from_rotation
 
 LSB_PER_DEG = 32768.0 / 180.0
@@ -524,7 +524,10 @@ class SensorNetwork:
         true_euler = rpy_deg_from_rotation(world_from_sensor)
 
         disturbance = np.zeros((kn, b))
+        t_lo, t_hi = (float(sample_t.min()) - 1e-6, float(sample_t.max()) + 1e-6) if kn else (0.0, -1.0)
         for d in p.disturbances:
+            if d.start_s > t_hi or d.start_s + d.duration_s < t_lo:  # none of this stretch: it would add zeros
+                continue
             for s in d.sensors:
                 disturbance[:, s] += d.error_deg(sample_t[:, s])
         present = ~lost
