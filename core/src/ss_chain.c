@@ -42,11 +42,10 @@ const ss_chain_settings ss_chain_settings_default = {
 #define LOSS_QUADRATIC 2 /* the cold phase's loss (not in ss_chain_loss) */
 
 typedef struct {
-    ss_real tilt_weight;    /* 1 / sigma_tilt, rad^-1 */
-    ss_real heading_weight; /* 1 / sigma_heading, rad^-1 */
     ss_real k;              /* robust threshold, heading sigmas */
     ss_real damping_floor;  /* added to diag(H) in the damping, rad^-2 */
     int loss;               /* ss_chain_loss or LOSS_QUADRATIC */
+    int cold;               /* the cold phase (below) */
     ss_chain_heading heading;
 } weights;
 
@@ -55,23 +54,43 @@ typedef struct {
  * basin leads from a rough start to the neighbourhood of the fit (docs/estimators.md, "Cold start"). */
 static weights weights_of(const ss_chain *chain) {
     const ss_chain_settings *s = &chain->settings;
+    const ss_real heading_weight = SS_C(1.0) / (s->heading_accuracy_deg * SS_RAD_FROM_DEG);
     weights w;
-    w.tilt_weight = SS_C(1.0) / (s->tilt_accuracy_deg * SS_RAD_FROM_DEG);
-    w.heading_weight = SS_C(1.0) / (s->heading_accuracy_deg * SS_RAD_FROM_DEG);
     w.k = s->robust_threshold;
-    w.damping_floor = w.heading_weight * w.heading_weight;
+    w.damping_floor = heading_weight * heading_weight;
     w.loss = (int)s->loss;
     w.heading = s->heading;
-    if (chain->workspace.cold) {
-        w.heading_weight = w.tilt_weight;
+    w.cold = chain->workspace.cold;
+    if (w.cold) {
         w.loss = LOSS_QUADRATIC;
         w.heading = SS_CHAIN_HEADING_ALL;
     }
     return w;
 }
 
-static int heading_used(const weights *w, int sensor) {
-    return w->heading == SS_CHAIN_HEADING_ALL || (w->heading == SS_CHAIN_HEADING_BASE && sensor == 0);
+/* Sensor i's weights in the current phase, 1/sigma in rad^-1: its tilt's and its heading's, the heading's
+ * 0 when the phase does not use it, both 0 for a dropped sensor (ss_chain_set_sensors_used). */
+static void sensor_weights(const ss_chain *chain, const weights *w, int i, ss_real *tilt, ss_real *heading) {
+    if (!chain->used[i]) {
+        *tilt = *heading = SS_C(0.0);
+        return;
+    }
+    *tilt = SS_C(1.0) / (chain->tilt_accuracy_deg[i] * SS_RAD_FROM_DEG);
+    if (w->heading == SS_CHAIN_HEADING_ALL || (w->heading == SS_CHAIN_HEADING_BASE && i == 0))
+        *heading = w->cold ? *tilt : SS_C(1.0) / (chain->heading_accuracy_deg[i] * SS_RAD_FROM_DEG);
+    else
+        *heading = SS_C(0.0);
+}
+
+/* Whether any heading is in the fit this phase (else the base azimuth is a gauge freedom, held). */
+static int any_heading(const ss_chain *chain, const weights *w) {
+    int i;
+    for (i = 0; i <= chain->robot->modules; ++i) {
+        ss_real tilt, heading;
+        sensor_weights(chain, w, i, &tilt, &heading);
+        if (heading > SS_C(0.0)) return 1;
+    }
+    return 0;
 }
 
 /* rho(s) (~ s^2 near 0) and the IRLS weight rho'(s) / (2 s). */
@@ -215,22 +234,22 @@ static ss_real heading_of(const ss_real e[9]) {
     return SS_C(2.0) * SS_ATAN2(e[3] - e[1], SS_C(1.0) + e[0] + e[4] + e[8]);
 }
 
-/* d residual_i / d w_i (3x3, rows tilt x, tilt y, heading), weights included, heading row 0 when unused. */
-static void sensor_jacobian(const ss_real e[9], const weights *w, int use_heading, ss_real jac[9]) {
+/* d residual_i / d w_i (3x3, rows tilt x, tilt y, heading), weights (rad^-1) included: a row is 0 when its weight is. */
+static void sensor_jacobian(const ss_real e[9], ss_real tilt_weight, ss_real heading_weight, ss_real jac[9]) {
     const ss_real vx = e[6], vy = e[7], vz = e[8]; /* measured vertical in the fitted frame: e^T z */
     /* tilt: d(e^T z) = w x (e^T z) */
     jac[0] = SS_C(0.0);
-    jac[1] = w->tilt_weight * vz;
-    jac[2] = -w->tilt_weight * vy;
-    jac[3] = -w->tilt_weight * vz;
+    jac[1] = tilt_weight * vz;
+    jac[2] = -tilt_weight * vy;
+    jac[3] = -tilt_weight * vz;
     jac[4] = SS_C(0.0);
-    jac[5] = w->tilt_weight * vx;
+    jac[5] = tilt_weight * vx;
     jac[6] = jac[7] = jac[8] = SS_C(0.0);
-    if (use_heading) { /* heading = 2 atan2(N, D) with e <- e (I - [w]x) */
+    if (heading_weight > SS_C(0.0)) { /* heading = 2 atan2(N, D) with e <- e (I - [w]x) */
         const ss_real nn = e[3] - e[1], dd = SS_C(1.0) + e[0] + e[4] + e[8];
         const ss_real den = nn * nn + dd * dd;
         if (den > TINY) {
-            const ss_real c = SS_C(2.0) * w->heading_weight / den;
+            const ss_real c = SS_C(2.0) * heading_weight / den;
             jac[6] = c * (dd * e[2] + nn * (e[5] - e[7]));
             jac[7] = c * (dd * e[5] + nn * (e[6] - e[2]));
             jac[8] = c * (-dd * (e[0] + e[4]) + nn * (e[1] - e[3]));
@@ -251,14 +270,21 @@ static void evaluate(ss_chain *chain, int k) {
             POINT(chain, k)->platform);
     for (i = 0; i < b; ++i) {
         ss_real *e = POINT(chain, k)->error[i];
-        ss_real tx, ty, psi;
+        ss_real tx, ty, psi, tilt_weight, heading_weight;
+        sensor_weights(chain, &w, i, &tilt_weight, &heading_weight);
+        if (!chain->used[i]) { /* dropped: no residual (its measurement may not even be finite) */
+            memset(e, 0, 9 * sizeof(ss_real));
+            e[0] = e[4] = e[8] = SS_C(1.0);
+            POINT(chain, k)->heading_rad[i] = SS_C(0.0);
+            continue;
+        }
         ss_matrix_multiply_transposed(chain->workspace.measured[i], POINT(chain, k)->platform[i], e);
-        tx = e[6] * w.tilt_weight;
-        ty = e[7] * w.tilt_weight;
+        tx = e[6] * tilt_weight;
+        ty = e[7] * tilt_weight;
         psi = heading_of(e);
         POINT(chain, k)->heading_rad[i] = psi;
         cost += tx * tx + ty * ty;
-        if (heading_used(&w, i)) cost += robust_rho(w.loss, w.k, psi * w.heading_weight);
+        if (heading_weight > SS_C(0.0)) cost += robust_rho(w.loss, w.k, psi * heading_weight);
     }
     POINT(chain, k)->cost = SS_C(0.5) * cost;
 }
@@ -271,13 +297,15 @@ static void linearise(ss_chain *chain, int k) {
     int i, r, c;
     for (i = 0; i <= n; ++i) {
         const ss_real *e = POINT(chain, k)->error[i];
-        const int use = heading_used(&w, i);
-        ss_real jac[9], f[3], rw[3], curvature;
+        ss_real jac[9], f[3], rw[3], curvature, tilt_weight, heading_weight;
         ss_real *q = chain->workspace.info[i], *g = chain->workspace.gradient[i];
-        sensor_jacobian(e, &w, use, jac);
-        f[0] = e[6] * w.tilt_weight;
-        f[1] = e[7] * w.tilt_weight;
-        f[2] = use ? POINT(chain, k)->heading_rad[i] * w.heading_weight : SS_C(0.0);
+        int use;
+        sensor_weights(chain, &w, i, &tilt_weight, &heading_weight);
+        use = heading_weight > SS_C(0.0);
+        sensor_jacobian(e, tilt_weight, heading_weight, jac);
+        f[0] = e[6] * tilt_weight;
+        f[1] = e[7] * tilt_weight;
+        f[2] = use ? POINT(chain, k)->heading_rad[i] * heading_weight : SS_C(0.0);
         rw[0] = rw[1] = SS_C(1.0);
         rw[2] = use ? robust_weight(w.loss, w.k, f[2]) : SS_C(0.0);
         curvature = use ? robust_curvature(w.loss, w.k, f[2]) : SS_C(0.0);
@@ -381,7 +409,7 @@ static int solve_step(ss_chain *chain, int k, ss_real lambda, ss_real d[3], ss_r
         h[2] = h[6] = SS_C(0.5) * (h[2] + h[6]);
         h[5] = h[7] = SS_C(0.5) * (h[5] + h[7]);
         /* Without any heading the base azimuth is a gauge freedom (the shape in P0 does not see it): held. */
-        if (!solve_spd(h, b, wt.heading == SS_CHAIN_HEADING_NONE ? 2 : 3, d)) return 0;
+        if (!solve_spd(h, b, any_heading(chain, &wt) ? 3 : 2, d)) return 0;
     }
     memcpy(w, d, sizeof w);
     for (j = 1; j <= n; ++j) {
@@ -439,7 +467,8 @@ typedef enum { INPUT_EULER_DEG, INPUT_QUATERNION, INPUT_MATRIX } input_kind;
 
 static const size_t input_width[3] = {3, 4, 9};
 
-/* world_from_platform of every sensor into the workspace (the mounting undone, as ss_shape.c does). */
+/* world_from_platform of every used sensor into the workspace (the mounting undone, as ss_shape.c does);
+ * a dropped sensor's input is not read. */
 static ss_status load_measurements(ss_chain *chain, input_kind kind, const ss_real *in) {
     const ss_robot *robot = chain->robot;
     int i, k;
@@ -447,6 +476,7 @@ static ss_status load_measurements(ss_chain *chain, input_kind kind, const ss_re
         const ss_real *v = in + input_width[kind] * (size_t)i;
         ss_real m[9];
         ss_status st = SS_OK;
+        if (!chain->used[i]) continue;
         switch (kind) {
         case INPUT_EULER_DEG:
             if (!SS_FINITE(v[0]) || !SS_FINITE(v[1]) || !SS_FINITE(v[2])) return SS_ERROR_NOT_FINITE;
@@ -469,15 +499,28 @@ static ss_status load_measurements(ss_chain *chain, input_kind kind, const ss_re
     return SS_OK;
 }
 
-/* The direct solution (nearest U-joint angles of consecutive sensors) of the loaded measurements. */
-static void direct_solution(const ss_chain *chain, ss_real world_from_p0[9], ss_real joint_deg[][2]) {
+/* The direct solution (nearest U-joint angles of consecutive sensors) of the loaded measurements. A dropped
+ * sensor's orientation is stood in for from its neighbour below (or, for the base, above) and the current
+ * state's joint angle between them, so the joints next to it start where the state has them. */
+static void direct_solution(ss_chain *chain, ss_real world_from_p0[9], ss_real joint_deg[][2]) {
     const ss_robot *robot = chain->robot;
-    ss_real rel[9];
+    const int n = robot->modules;
+    ss_real rel[9], u[9];
     ss_joint joint;
-    int j;
+    int i, j, first = 0;
+    while (!chain->used[first]) ++first; /* at least one sensor is used (ss_chain_set_sensors_used) */
+    for (i = first - 1; i >= 0; --i) {   /* below the first used sensor: W_i = W_(i+1) U_(i+1)^T */
+        ss_matrix_from_joint(robot->joint_order, chain->joint_deg[i][0], chain->joint_deg[i][1], u);
+        ss_matrix_multiply_transposed(chain->workspace.measured[i + 1], u, chain->workspace.measured[i]);
+    }
+    for (i = first + 1; i <= n; ++i) {   /* above it: W_i = W_(i-1) U_i */
+        if (chain->used[i]) continue;
+        ss_matrix_from_joint(robot->joint_order, chain->joint_deg[i - 1][0], chain->joint_deg[i - 1][1], u);
+        ss_matrix_multiply(chain->workspace.measured[i - 1], u, chain->workspace.measured[i]);
+    }
     memcpy(world_from_p0, chain->workspace.measured[0], 9 * sizeof(ss_real));
     orthonormalise(world_from_p0);
-    for (j = 0; j < robot->modules; ++j) {
+    for (j = 0; j < n; ++j) {
         ss_matrix_relative(chain->workspace.measured[j], chain->workspace.measured[j + 1], rel);
         ss_joint_from_matrix(robot->joint_order, rel, &joint, NULL);
         joint_deg[j][0] = joint.theta_x_deg;
@@ -521,6 +564,11 @@ ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_c
     chain->settings = *settings;
     chain->started = 0;
     chain->workspace.cold = 0;
+    for (j = 0; j <= SS_MAX_MODULES; ++j) {
+        chain->tilt_accuracy_deg[j] = settings->tilt_accuracy_deg;
+        chain->heading_accuracy_deg[j] = settings->heading_accuracy_deg;
+        chain->used[j] = 1;
+    }
     memset(chain->world_from_p0, 0, sizeof chain->world_from_p0);
     chain->world_from_p0[0] = chain->world_from_p0[4] = chain->world_from_p0[8] = SS_C(1.0);
     for (j = 0; j < SS_MAX_MODULES; ++j) chain->joint_deg[j][0] = chain->joint_deg[j][1] = SS_C(0.0);
@@ -529,6 +577,25 @@ ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_c
 
 void ss_chain_reset(ss_chain *chain) {
     if (chain != NULL) chain->started = 0;
+}
+
+ss_status ss_chain_set_sensor_accuracy(ss_chain *chain, int sensor, ss_real tilt_accuracy_deg,
+                                       ss_real heading_accuracy_deg) {
+    if (chain == NULL || chain->robot == NULL || sensor < 0 || sensor > chain->robot->modules) return SS_ERROR_ARGUMENT;
+    if (!SS_FINITE(tilt_accuracy_deg) || !SS_FINITE(heading_accuracy_deg)) return SS_ERROR_NOT_FINITE;
+    if (!(tilt_accuracy_deg > 0) || !(heading_accuracy_deg > 0)) return SS_ERROR_RANGE;
+    chain->tilt_accuracy_deg[sensor] = tilt_accuracy_deg;
+    chain->heading_accuracy_deg[sensor] = heading_accuracy_deg;
+    return SS_OK;
+}
+
+ss_status ss_chain_set_sensors_used(ss_chain *chain, const unsigned char *used) {
+    int i, count = 0;
+    if (chain == NULL || chain->robot == NULL) return SS_ERROR_ARGUMENT;
+    for (i = 0; i <= chain->robot->modules; ++i) count += used == NULL || used[i] != 0;
+    if (count == 0) return SS_ERROR_ARGUMENT;
+    for (i = 0; i <= chain->robot->modules; ++i) chain->used[i] = (unsigned char)(used == NULL || used[i] != 0);
+    return SS_OK;
 }
 
 ss_status ss_chain_set_state(ss_chain *chain, const ss_real world_from_p0[9], const ss_real *joint_deg) {
@@ -556,20 +623,23 @@ static void fill_health(const ss_chain *chain, int k, int iterations, int conver
     const ss_robot *robot = chain->robot;
     const ss_chain_settings *s = &chain->settings;
     const int n = robot->modules;
-    const ss_real threshold_rad = s->robust_threshold * s->heading_accuracy_deg * SS_RAD_FROM_DEG;
     const ss_real limit = s->joint_limit_deg;
     int i;
     health->iterations = iterations;
     health->converged = converged;
     health->cost = chain->workspace.point[k].cost;
-    health->distrusted_count = health->unobservable_count = health->at_limit_count = 0;
+    health->distrusted_count = health->unobservable_count = health->at_limit_count = health->dropped_count = 0;
     for (i = 0; i <= n; ++i) {
         const ss_real *e = chain->workspace.point[k].error[i];
         const ss_real psi = chain->workspace.point[k].heading_rad[i];
-        health->heading_residual_deg[i] = psi * SS_DEG_FROM_RAD;
+        const ss_real threshold_rad = s->robust_threshold * chain->heading_accuracy_deg[i] * SS_RAD_FROM_DEG;
+        health->heading_residual_deg[i] = psi * SS_DEG_FROM_RAD; /* a dropped sensor's error is the identity: 0 */
         health->tilt_residual_deg[i] = SS_ATAN2(SS_SQRT(e[6] * e[6] + e[7] * e[7]), e[8]) * SS_DEG_FROM_RAD;
-        health->distrusted[i] = (unsigned char)(s->heading == SS_CHAIN_HEADING_ALL && SS_FABS(psi) > threshold_rad);
+        health->distrusted[i] = (unsigned char)(chain->used[i] && s->heading == SS_CHAIN_HEADING_ALL &&
+                                                SS_FABS(psi) > threshold_rad);
         health->distrusted_count += health->distrusted[i];
+        health->dropped[i] = (unsigned char)!chain->used[i];
+        health->dropped_count += health->dropped[i];
     }
     for (i = 0; i < n; ++i) {
         ss_real axis[6], nx, ny, nz, elevation;
@@ -755,7 +825,7 @@ ss_status ss_chain_residuals(const ss_chain *chain, const ss_real *world_from_pl
     cols = 2 * n + 3;
     w = weights_of(chain);
     for (k = 0; k < 9 * (n + 1); ++k)
-        if (!SS_FINITE(world_from_platform[k])) return SS_ERROR_NOT_FINITE;
+        if (chain->used[k / 9] && !SS_FINITE(world_from_platform[k])) return SS_ERROR_NOT_FINITE;
     for (j = 0; j < n; ++j) {
         joints[j][0] = joint_deg[2 * j];
         joints[j][1] = joint_deg[2 * j + 1];
@@ -764,14 +834,19 @@ ss_status ss_chain_residuals(const ss_chain *chain, const ss_real *world_from_pl
     predict(robot, world_from_p0, (const ss_real(*)[2])joints, platform);
     for (j = 0; j < n; ++j) joint_axes(robot->joint_order, platform[j], platform[j + 1], axis[j]);
     for (i = 0; i <= n; ++i) {
-        ss_real e[9], jac[9];
-        const int use = heading_used(&w, i);
-        ss_matrix_multiply_transposed(world_from_platform + 9 * i, platform[i], e);
-        residual[3 * i] = e[6] * w.tilt_weight;
-        residual[3 * i + 1] = e[7] * w.tilt_weight;
-        residual[3 * i + 2] = use ? heading_of(e) * w.heading_weight : SS_C(0.0);
+        ss_real e[9], jac[9], tilt_weight, heading_weight;
+        sensor_weights(chain, &w, i, &tilt_weight, &heading_weight);
+        if (chain->used[i]) {
+            ss_matrix_multiply_transposed(world_from_platform + 9 * i, platform[i], e);
+        } else { /* dropped: residuals and their rows 0 */
+            memset(e, 0, sizeof e);
+            e[0] = e[4] = e[8] = SS_C(1.0);
+        }
+        residual[3 * i] = e[6] * tilt_weight;
+        residual[3 * i + 1] = e[7] * tilt_weight;
+        residual[3 * i + 2] = heading_weight > SS_C(0.0) ? heading_of(e) * heading_weight : SS_C(0.0);
         if (jacobian == NULL) continue;
-        sensor_jacobian(e, &w, use, jac);
+        sensor_jacobian(e, tilt_weight, heading_weight, jac);
         for (k = 0; k < 3; ++k) {
             ss_real *row = jacobian + (size_t)(3 * i + k) * (size_t)cols;
             const ss_real *jr = jac + 3 * k;

@@ -130,7 +130,7 @@ static void motion(int n, double t, double amplitude_deg, ss_real *joint_deg) {
     }
 }
 
-static ss_chain g_chain; /* ~30 kB: not on the stack */
+static ss_chain g_chain; /* ~44 kB: not on the stack */
 
 /* ------------------------------------------------------------------ tests */
 
@@ -176,8 +176,9 @@ static void test_noise_free_equals_direct(ss_joint_order order, ss_chain_heading
           heading, max_iter);
 }
 
-/* The analytic Jacobian of ss_chain_residuals against central differences of the residuals. */
-static void test_jacobian(ss_joint_order order, ss_chain_heading heading) {
+/* The analytic Jacobian of ss_chain_residuals against central differences of the residuals; with
+ * `own_weights`, sensor 3 has its own accuracies and sensor 1 is dropped (its input NaN). */
+static void test_jacobian(ss_joint_order order, ss_chain_heading heading, int own_weights) {
     enum { N = 6, ROWS = 3 * (N + 1), COLS = 2 * N + 3 };
     fixture f;
     ss_real base[9], joint[2 * N], meas[9 * (N + 1)];
@@ -193,9 +194,20 @@ static void test_jacobian(ss_joint_order order, ss_chain_heading heading) {
     platforms(&f, base, joint, meas);
     add_noise(N + 1, meas, 1.0, 10.0, NULL); /* far from the fit: a large residual to differentiate */
     turn_heading(meas + 9 * 2, 40.0);
+    if (own_weights) {
+        const unsigned char used[N + 1] = {1, 0, 1, 1, 1, 1, 1};
+        ss_chain_set_sensor_accuracy(&g_chain, 3, 0.2, 4.0);
+        ss_chain_set_sensors_used(&g_chain, used);
+        for (j = 0; j < 9; ++j) meas[9 + j] = (ss_real)NAN;
+    }
     /* evaluate away from the measurements' own configuration */
     for (j = 0; j < 2 * N; ++j) joint[j] += (ss_real)(4.0 * (uniform01() - 0.5));
     check(ss_chain_residuals(&g_chain, meas, base, joint, r0, jac) == SS_OK, "residuals: SS_OK");
+    if (own_weights) {
+        int dropped_zero = r0[3] == 0 && r0[4] == 0 && r0[5] == 0;
+        for (c = 0; c < COLS; ++c) dropped_zero &= jac[3 * COLS + c] == 0 && jac[4 * COLS + c] == 0 && jac[5 * COLS + c] == 0;
+        check(dropped_zero, "jacobian (order %d, heading %d): a dropped sensor's residuals and rows are 0", order, heading);
+    }
     for (c = 0; c < COLS; ++c) {
         ss_real bp[9], bm[9], jp[2 * N], jm[2 * N];
         memcpy(bp, base, sizeof bp);
@@ -224,9 +236,11 @@ static void test_jacobian(ss_joint_order order, ss_chain_heading heading) {
             if (fabs(fd) > scale) scale = fabs(fd);
         }
     }
-    check(scale > 1.0, "jacobian (order %d, heading %d): not trivially zero (largest entry %.3g)", order, heading, scale);
-    check(worst <= TOL_JAC * scale, "jacobian (order %d, heading %d): analytic equals central differences to %.3g (max %.3g of %.3g)",
-          order, heading, TOL_JAC, worst / scale, scale);
+    check(scale > 1.0, "jacobian (order %d, heading %d, own weights %d): not trivially zero (largest entry %.3g)", order,
+          heading, own_weights, scale);
+    check(worst <= TOL_JAC * scale,
+          "jacobian (order %d, heading %d, own weights %d): analytic equals central differences to %.3g (max %.3g of %.3g)",
+          order, heading, own_weights, TOL_JAC, worst / scale, scale);
     {
         int zero_ok = 1;
         for (r = 0; r < ROWS; ++r) { /* sensor i does not depend on joints above it */
@@ -547,6 +561,122 @@ static void test_unobservable(void) {
     }
 }
 
+/* A sensor's own accuracies: a 20 deg disturbance on a sensor given 10 deg is within its 3 sigma, not distrusted. */
+static void test_sensor_accuracy(void) {
+    fixture f;
+    ss_real base[9], joint[2 * MAXN], w[9 * (MAXN + 1)];
+    result out;
+    ss_chain_settings s = ss_chain_settings_default;
+    ss_chain_health h;
+    make_robot(&f, 10, SS_JOINT_ORDER_YX);
+    result_init(&out);
+    base_from_rpy(1.5, -2.0, 35.0, base);
+    motion(f.n, 4.0, 35.0, joint);
+    platforms(&f, base, joint, w);
+    turn_heading(w + 9 * 6, 20.0);
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &h);
+    check(h.distrusted[6] == 1 && h.distrusted_count == 1, "default accuracies: sensor 6 (20 deg off) distrusted");
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    check(ss_chain_set_sensor_accuracy(&g_chain, 6, 0.05, 10.0) == SS_OK, "set_sensor_accuracy: SS_OK");
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &h);
+    check(h.distrusted[6] == 0 && h.distrusted_count == 0 && fabs((double)h.heading_residual_deg[6]) < 30.0,
+          "sensor 6 given 10 deg: its %.1f deg residual is within 3 sigma, not distrusted",
+          (double)h.heading_residual_deg[6]);
+    check(g_chain.heading_accuracy_deg[6] == (ss_real)10.0 && g_chain.heading_accuracy_deg[5] == s.heading_accuracy_deg,
+          "only sensor 6's accuracy changed");
+    check(ss_chain_set_sensor_accuracy(&g_chain, 11, 0.05, 1.0) == SS_ERROR_ARGUMENT, "sensor 11 of 0..10: SS_ERROR_ARGUMENT");
+    check(ss_chain_set_sensor_accuracy(&g_chain, -1, 0.05, 1.0) == SS_ERROR_ARGUMENT, "sensor -1: SS_ERROR_ARGUMENT");
+    check(ss_chain_set_sensor_accuracy(&g_chain, 2, 0.0, 1.0) == SS_ERROR_RANGE, "tilt accuracy 0: SS_ERROR_RANGE");
+    check(ss_chain_set_sensor_accuracy(&g_chain, 2, 0.05, (ss_real)NAN) == SS_ERROR_NOT_FINITE,
+          "heading accuracy NaN: SS_ERROR_NOT_FINITE");
+    check(ss_chain_set_sensor_accuracy(NULL, 2, 0.05, 1.0) == SS_ERROR_ARGUMENT, "no chain: SS_ERROR_ARGUMENT");
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    check(g_chain.heading_accuracy_deg[6] == s.heading_accuracy_deg, "initialise resets the sensors' accuracies");
+}
+
+/* Dropped sensors (missing or stale): NaN input not read, the gap spanned by the chain, joint n held without Pn. */
+static void test_dropped_sensors(void) {
+    enum { T = 120, DROP_FROM = 40, DROP_TO = 80 };
+    fixture f;
+    ss_real base[9], joint[2 * MAXN], truth[9 * (MAXN + 1)], w[9 * (MAXN + 1)], stale[9 * (MAXN + 1)];
+    ss_real held[2] = {0, 0};
+    unsigned char used[MAXN + 1];
+    result chain, direct, exact;
+    ss_chain_settings s = ss_chain_settings_default;
+    ss_chain_health h;
+    double chain_worst = 0, direct_worst = 0;
+    int t, i, ok = 1, flags_ok = 1, held_ok = 1;
+    make_robot(&f, 10, SS_JOINT_ORDER_YX);
+    result_init(&chain);
+    result_init(&direct);
+    result_init(&exact);
+    base_from_rpy(1.5, -2.0, 35.0, base);
+    s.joint_limit_deg = 90;
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    for (t = 0; t < T; ++t) {
+        const int dropping = t >= DROP_FROM && t < DROP_TO;
+        motion(f.n, 0.02 * t, 35.0, joint);
+        platforms(&f, base, joint, truth);
+        ss_forward(&f.robot, joint, &exact.shape);
+        memcpy(w, truth, sizeof w);
+        add_noise(f.n + 1, w, 0.05, 0.3, NULL);
+        if (t == DROP_FROM - 1) memcpy(stale, w, sizeof stale);
+        for (i = 0; i <= f.n; ++i) used[i] = 1;
+        if (dropping) { /* sensor 4 gone (NaN), sensor 10 (the top) stale */
+            used[4] = used[10] = 0;
+            for (i = 0; i < 9; ++i) w[9 * 4 + i] = (ss_real)NAN;
+            memcpy(w + 9 * 10, stale + 9 * 10, 9 * sizeof(ss_real));
+        }
+        ok &= ss_chain_set_sensors_used(&g_chain, used) == SS_OK;
+        ok &= ss_chain_from_matrix(&g_chain, w, &chain.shape, &h) == SS_OK;
+        flags_ok &= h.dropped_count == (dropping ? 2 : 0) && h.dropped[4] == dropping && h.dropped[10] == dropping &&
+                    h.distrusted_count == 0;
+        if (t == DROP_FROM - 1) memcpy(held, chain.joint[9], sizeof held);
+        if (dropping) {
+            double d;
+            held_ok &= chain.joint[9][0] == held[0] && chain.joint[9][1] == held[1];
+            /* direct can only use the last (stale) angles of both sensors */
+            memcpy(w + 9 * 4, stale + 9 * 4, 9 * sizeof(ss_real));
+            ss_shape_from_matrix(&f.robot, w, &direct.shape);
+            for (i = 0; i < 3; ++i) { /* P9, below the stale top sensor */
+                d = fabs((double)chain.xyz[8][i] - (double)exact.xyz[8][i]);
+                if (d > chain_worst) chain_worst = d;
+                d = fabs((double)direct.xyz[8][i] - (double)exact.xyz[8][i]);
+                if (d > direct_worst) direct_worst = d;
+            }
+        }
+    }
+    check(ok, "dropped sensors: every call SS_OK (NaN in a dropped sensor is not read)");
+    check(flags_ok, "dropped sensors: exactly sensors 4 and 10 reported dropped while dropped, none distrusted");
+    check(held_ok, "dropped top sensor: joint 10 held at its last value (%.3f, %.3f deg)", (double)held[0], (double)held[1]);
+    check(chain_worst < 0.25 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
+          chain_worst, direct_worst);
+    check(chain.joint[9][0] != held[0], "after the drop the top joint follows its sensor again");
+    for (i = 0; i <= f.n; ++i) used[i] = 0;
+    check(ss_chain_set_sensors_used(&g_chain, used) == SS_ERROR_ARGUMENT && g_chain.used[0] == 1,
+          "no sensor used: SS_ERROR_ARGUMENT, nothing changed");
+    check(ss_chain_set_sensors_used(NULL, NULL) == SS_ERROR_ARGUMENT, "no chain: SS_ERROR_ARGUMENT");
+    { /* the base sensor dropped from the first frame on: a cold start from the state still fits */
+        double worst = 0;
+        for (i = 0; i <= f.n; ++i) used[i] = i != 0;
+        ss_chain_initialise(&g_chain, &f.robot, &s);
+        ss_chain_set_sensors_used(&g_chain, used);
+        motion(f.n, 1.0, 35.0, joint);
+        platforms(&f, base, joint, truth);
+        ss_forward(&f.robot, joint, &exact.shape);
+        memcpy(w, truth, sizeof w);
+        for (i = 0; i < 9; ++i) w[i] = (ss_real)NAN;
+        ss_chain_set_state(&g_chain, base, joint); /* the joints known, the base guessed right */
+        check(ss_chain_from_matrix(&g_chain, w, &chain.shape, &h) == SS_OK && h.dropped[0] == 1,
+              "base sensor dropped: SS_OK, reported");
+        for (i = 0; i < 3; ++i)
+            if (fabs((double)chain.xyz[f.n][i] - (double)exact.xyz[f.n][i]) > worst)
+                worst = fabs((double)chain.xyz[f.n][i] - (double)exact.xyz[f.n][i]);
+        check(worst <= 1e3 * TOL_MM, "base sensor dropped, noise-free: G exact (%.3g mm)", worst);
+    }
+}
+
 /* Euler and quaternion inputs, the batch, bad input and bad settings. */
 static void test_inputs_and_errors(void) {
     enum { N = 5, T = 20 };
@@ -658,9 +788,10 @@ int main(void) {
     test_noise_free_equals_direct(SS_JOINT_ORDER_XY, SS_CHAIN_HEADING_ALL);
     test_noise_free_equals_direct(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_NONE);
     test_noise_free_equals_direct(SS_JOINT_ORDER_XY, SS_CHAIN_HEADING_BASE);
-    test_jacobian(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_ALL);
-    test_jacobian(SS_JOINT_ORDER_XY, SS_CHAIN_HEADING_ALL);
-    test_jacobian(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_BASE);
+    test_jacobian(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_ALL, 0);
+    test_jacobian(SS_JOINT_ORDER_XY, SS_CHAIN_HEADING_ALL, 0);
+    test_jacobian(SS_JOINT_ORDER_YX, SS_CHAIN_HEADING_BASE, 0);
+    test_jacobian(SS_JOINT_ORDER_XY, SS_CHAIN_HEADING_ALL, 1);
     test_step_equals_dense(SS_CHAIN_HEADING_ALL);
     test_step_equals_dense(SS_CHAIN_HEADING_NONE);
     test_stationary();
@@ -668,6 +799,8 @@ int main(void) {
     test_disturbed_flagged();
     test_joint_limits();
     test_unobservable();
+    test_sensor_accuracy();
+    test_dropped_sensors();
     test_inputs_and_errors();
     return check_summary();
 }

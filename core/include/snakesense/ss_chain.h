@@ -19,7 +19,7 @@
  * normal equations are solved by a backward/forward recursion along the chain in O(n).
  *
  * Usage (like ss_shape.h; the state is caller-owned and carries the warm start):
- *     ss_chain chain;                                   // static or on the heap: ~30 kB (double, 64 modules)
+ *     ss_chain chain;                                   // static or on the heap: ~44 kB (double, 64 modules)
  *     ss_chain_settings settings = ss_chain_settings_default;
  *     settings.joint_limit_deg = 90.0;                  // the robot file's joint_limit_deg
  *     ss_chain_initialise(&chain, &robot, &settings);   // robot must outlive chain
@@ -73,7 +73,9 @@ typedef struct {
     int distrusted_count;    /**< number of sensors flagged in distrusted */
     int unobservable_count;  /**< number of joints flagged in unobservable */
     int at_limit_count;      /**< joint angles held at +-joint_limit_deg */
-    unsigned char distrusted[SS_MAX_MODULES + 1];   /**< per sensor P0..Pn: 1 when its heading is used and |heading residual| > robust_threshold * heading_accuracy_deg */
+    int dropped_count;       /**< number of sensors flagged in dropped */
+    unsigned char dropped[SS_MAX_MODULES + 1];      /**< per sensor P0..Pn: 1 when its residuals were left out (ss_chain_set_sensors_used: a missing or stale sensor); its residual fields are then 0 */
+    unsigned char distrusted[SS_MAX_MODULES + 1];   /**< per sensor P0..Pn: 1 when its heading is used and |heading residual| > robust_threshold * its heading accuracy */
     unsigned char unobservable[SS_MAX_MODULES];     /**< per joint 1..n: 1 when normal_elevation_deg < unobservable_elevation_deg: its rotation about the vertical is seen by no tilt */
     ss_real heading_residual_deg[SS_MAX_MODULES + 1]; /**< per sensor: measured minus fitted heading (rotation about the world vertical), deg, [-180, 180]; reported for every sensor, used or not */
     ss_real tilt_residual_deg[SS_MAX_MODULES + 1];    /**< per sensor: angle between the measured and the fitted vertical, deg, >= 0 */
@@ -91,6 +93,9 @@ typedef struct {
     int started;                   /**< 0: the next frame starts cold from the direct solution (ss_shape.h); 1: warm, from the state below (the previous frame's result); 2: cold, from the state below (ss_chain_set_state) */
     ss_real world_from_p0[9];      /**< the current estimate of the base orientation, row-major */
     ss_real joint_deg[SS_MAX_MODULES][2]; /**< the current estimate, {theta_x, theta_y} deg */
+    ss_real tilt_accuracy_deg[SS_MAX_MODULES + 1];    /**< per sensor P0..Pn, deg: the settings' unless ss_chain_set_sensor_accuracy changed it */
+    ss_real heading_accuracy_deg[SS_MAX_MODULES + 1]; /**< per sensor P0..Pn, deg: likewise */
+    unsigned char used[SS_MAX_MODULES + 1];           /**< per sensor: 1 its residuals are in the fit, 0 dropped (ss_chain_set_sensors_used) */
     struct {                       /* workspace: one frame's scratch */
         int cold;                                /* 1 during a cold start's least-squares phase */
         ss_real measured[SS_MAX_MODULES + 1][9]; /* world_from_platform from the sensors */
@@ -123,6 +128,25 @@ ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_c
 void ss_chain_reset(ss_chain *chain);
 
 /**
+ * Sensor `sensor`'s (0..n) own accuracies, deg, > 0, instead of the settings' (a sensor near a motor: a
+ * worse heading). Its heading residual is then weighted by 1 / heading_accuracy_deg and it is distrusted
+ * beyond robust_threshold * heading_accuracy_deg. Kept until changed (ss_chain_initialise resets them).
+ * @return SS_ERROR_ARGUMENT (no chain or sensor out of range), SS_ERROR_NOT_FINITE, SS_ERROR_RANGE (<= 0).
+ */
+ss_status ss_chain_set_sensor_accuracy(ss_chain *chain, int sensor, ss_real tilt_accuracy_deg,
+                                       ss_real heading_accuracy_deg);
+
+/**
+ * Which sensors the next frames use: used[i] == 0 drops sensor i (P0..Pn) from the fit, its tilt and
+ * heading residuals weighted 0, its input not read (it may be NaN): a missing or stale sensor. The chain
+ * then spans the gap with the U-joint model of its neighbours; what the dropped sensor alone saw is held
+ * at the warm start (docs/estimators.md, "Missing and stale sensors"). NULL: every sensor (the default).
+ * Kept until changed.
+ * @return SS_ERROR_ARGUMENT for no chain, or when no sensor would be used (nothing changed).
+ */
+ss_status ss_chain_set_sensors_used(ss_chain *chain, const unsigned char *used);
+
+/**
  * Set the starting point of the next frame: world_from_p0 (row-major rotation, re-orthonormalised)
  * and joint_deg [n][2] {theta_x, theta_y} degrees. The frame starts cold from there (a
  * least-squares phase with headings as good as tilt before the real weights; docs/estimators.md).
@@ -135,7 +159,7 @@ ss_status ss_chain_set_state(ss_chain *chain, const ss_real world_from_p0[9], co
  * mountings as in ss_shape.h) to the fitted joint angles and, through ss_forward, the poses of
  * P1..Pn and G in P0 (out as in ss_shape.h; out->twist_deg, if given, gets zeros: the fit is an
  * exact U-joint chain). health may be NULL. Frames must come in time order: each starts from the
- * previous one's result.
+ * previous one's result. The input of a dropped sensor (ss_chain_set_sensors_used) is not read.
  * @param euler_deg [n+1][3] WT901 {roll, pitch, yaw}, degrees.
  * @return SS_ERROR_NOT_FINITE if an input is NaN/inf, SS_ERROR_NOT_UNIT for a quaternion that is
  *         not one; the state and out are then untouched.
