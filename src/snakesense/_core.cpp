@@ -229,11 +229,12 @@ struct ChainHealthBuffer {
     size_t modules, frames;
     bool single;
     std::vector<int32_t> iterations, at_limit_count;
-    std::vector<uint8_t> converged, distrusted, unobservable;
+    std::vector<uint8_t> converged, distrusted, dropped, unobservable;
     std::vector<double> cost, heading_residual_deg, tilt_residual_deg, normal_elevation_deg, world_from_p0;
     ChainHealthBuffer(size_t modules_, long frames_)
         : modules(modules_), frames(frames_ < 0 ? 1 : (size_t)frames_), single(frames_ < 0), iterations(frames),
-          at_limit_count(frames), converged(frames), distrusted(frames * (modules + 1)), unobservable(frames * modules),
+          at_limit_count(frames), converged(frames), distrusted(frames * (modules + 1)), dropped(frames * (modules + 1)),
+          unobservable(frames * modules),
           cost(frames), heading_residual_deg(frames * (modules + 1)), tilt_residual_deg(frames * (modules + 1)),
           normal_elevation_deg(frames * modules), world_from_p0(frames * 9) {}
 
@@ -244,6 +245,7 @@ struct ChainHealthBuffer {
         converged[f] = (uint8_t)h.converged;
         cost[f] = h.cost;
         std::copy(h.distrusted, h.distrusted + b, distrusted.begin() + f * b);
+        std::copy(h.dropped, h.dropped + b, dropped.begin() + f * b);
         std::copy(h.unobservable, h.unobservable + n, unobservable.begin() + f * n);
         std::copy(h.heading_residual_deg, h.heading_residual_deg + b, heading_residual_deg.begin() + f * b);
         std::copy(h.tilt_residual_deg, h.tilt_residual_deg + b, tilt_residual_deg.begin() + f * b);
@@ -347,22 +349,65 @@ struct ChainEstimator {
         return health_obj;
     }
 
-    void set_state(nb::ndarray<const double, nb::shape<3, 3>, nb::c_contig, nb::device::cpu> world_from_p0,
-                   nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu> joint_deg) {
-        if (joint_deg.shape(0) != n() || joint_deg.shape(1) != 2)
-            throw nb::value_error(("joint_deg must have shape (" + std::to_string(n()) + ", 2)").c_str());
+    // A ValueError naming the expected shape unless `a` has exactly `want`.
+    void require_shape(const char *name, const InArray &a, std::initializer_list<size_t> want) const {
+        bool ok = a.ndim() == want.size();
+        size_t k = 0;
+        for (size_t d : want) ok = ok && a.shape(k++) == d;
+        if (!ok) {
+            std::vector<size_t> got, w(want);
+            for (size_t i = 0; i < a.ndim(); ++i) got.push_back(a.shape(i));
+            throw nb::value_error((std::string(name) + " must have shape " + shape_string(w) + " for a robot with " +
+                                   std::to_string(n()) + " modules; got " + shape_string(got)).c_str());
+        }
+    }
+
+    void set_state(const InArray &world_from_p0, const InArray &joint_deg) {
+        require_shape("world_from_p0", world_from_p0, {3, 3});
+        require_shape("joint_deg", joint_deg, {n(), 2});
         const ss_status st = ss_chain_set_state(&chain, world_from_p0.data(), joint_deg.data());
         if (st != SS_OK) throw nb::value_error((std::string("set_state: ") + ss_status_string(st)).c_str());
     }
 
-    nb::tuple residuals(nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu> world_from_platform,
-                        nb::ndarray<const double, nb::shape<3, 3>, nb::c_contig, nb::device::cpu> world_from_p0,
-                        nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu> joint_deg) {
+    void set_sensor_accuracy(int sensor, double tilt_accuracy_deg, double heading_accuracy_deg) {
+        if (sensor < 0 || (size_t)sensor > n())
+            throw nb::value_error(("sensor must be 0.." + std::to_string(n()) + ", got " + std::to_string(sensor)).c_str());
+        const ss_status st = ss_chain_set_sensor_accuracy(&chain, sensor, tilt_accuracy_deg, heading_accuracy_deg);
+        if (st != SS_OK)
+            throw nb::value_error(("sensor " + std::to_string(sensor) + ": accuracies must be finite and > 0 deg (" +
+                                   ss_status_string(st) + ")").c_str());
+    }
+
+    // used: n+1 flags (bool or integer; 0 drops the sensor), or None for every sensor.
+    void set_sensors_used(nb::object used) {
+        unsigned char flags[SS_MAX_MODULES + 1];
+        if (used.is_none()) {
+            std::fill(flags, flags + n() + 1, (unsigned char)1);
+        } else {
+            using Flags = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+            Flags a;
+            if (!nb::try_cast(used, a))
+                throw nb::value_error(("used must be a 1-D array of " + std::to_string(n() + 1) +
+                                       " booleans (numpy bool or uint8), or None").c_str());
+            if (a.shape(0) != n() + 1)
+                throw nb::value_error(("used must have shape (" + std::to_string(n() + 1) + ",) for a robot with " +
+                                       std::to_string(n()) + " modules; got (" + std::to_string(a.shape(0)) + ",)").c_str());
+            for (size_t i = 0; i <= n(); ++i) flags[i] = a.data()[i] != 0;
+        }
+        if (ss_chain_set_sensors_used(&chain, flags) != SS_OK) throw nb::value_error("used: at least one sensor must be used");
+    }
+
+    nb::object used_flags(nb::handle self) {
+        const size_t b = n() + 1;
+        return nb::cast(nb::ndarray<nb::numpy, const bool>((const bool *)chain.used, {b}, self), nb::rv_policy::reference_internal,
+                        self);
+    }
+
+    nb::tuple residuals(const InArray &world_from_platform, const InArray &world_from_p0, const InArray &joint_deg) {
         const size_t n = this->n(), rows = 3 * (n + 1), cols = 2 * n + 3;
-        if (world_from_platform.shape(0) != n + 1 || world_from_platform.shape(1) != 3 || world_from_platform.shape(2) != 3)
-            throw nb::value_error(("world_from_platform must have shape (" + std::to_string(n + 1) + ", 3, 3)").c_str());
-        if (joint_deg.shape(0) != n || joint_deg.shape(1) != 2)
-            throw nb::value_error(("joint_deg must have shape (" + std::to_string(n) + ", 2)").c_str());
+        require_shape("world_from_platform", world_from_platform, {n + 1, 3, 3});
+        require_shape("world_from_p0", world_from_p0, {3, 3});
+        require_shape("joint_deg", joint_deg, {n, 2});
         auto *res = new double[rows], *jac = new double[rows * cols];
         nb::capsule own_res(res, [](void *p) noexcept { delete[] (double *)p; });
         nb::capsule own_jac(jac, [](void *p) noexcept { delete[] (double *)p; });
@@ -454,6 +499,7 @@ NB_MODULE(_core, m) {
         .def_prop_ro("cost", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.cost, h.dims({})); })
         .def_prop_ro("at_limit_count", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.at_limit_count, h.dims({})); })
         .def_prop_ro("distrusted", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.distrusted, h.dims({h.modules + 1})); })
+        .def_prop_ro("dropped", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.dropped, h.dims({h.modules + 1})); })
         .def_prop_ro("unobservable", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.unobservable, h.dims({h.modules})); })
         .def_prop_ro("heading_residual_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.heading_residual_deg, h.dims({h.modules + 1})); })
         .def_prop_ro("tilt_residual_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.tilt_residual_deg, h.dims({h.modules + 1})); })
@@ -477,6 +523,10 @@ NB_MODULE(_core, m) {
              nb::arg("world_from_sensor"), nb::arg("out"), nb::arg("health") = nb::none())
         .def("reset", [](ChainEstimator &c) { ss_chain_reset(&c.chain); })
         .def("set_state", &ChainEstimator::set_state, nb::arg("world_from_p0"), nb::arg("joint_deg"))
+        .def("set_sensor_accuracy", &ChainEstimator::set_sensor_accuracy, nb::arg("sensor"), nb::arg("tilt_accuracy_deg"),
+             nb::arg("heading_accuracy_deg"))
+        .def("set_sensors_used", &ChainEstimator::set_sensors_used, nb::arg("used").none())
+        .def_prop_ro("used", [](nb::handle self) { return nb::cast<ChainEstimator &>(self).used_flags(self); })
         .def_prop_ro("started", [](const ChainEstimator &c) { return c.chain.started != 0; })
         .def("residuals", &ChainEstimator::residuals, nb::arg("world_from_platform"), nb::arg("world_from_p0"),
              nb::arg("joint_deg"));
