@@ -110,10 +110,12 @@ static ss_real robust_weight(int loss, ss_real k, ss_real s) {
 
 /* The curvature weight of the Gauss-Newton model: rho''(s) / 2 where that is at least half the IRLS
  * weight (the loss's exact second derivative: Newton's rate instead of IRLS's linear one on the
- * heading-borne directions, for inliers), else half the IRLS weight (rho'' turns negative past k for
- * Cauchy, 0 for Huber: the model stays positive definite; the gradient is exact either way). */
+ * heading-borne directions, for inliers), else the IRLS weight itself (rho'' turns negative past k for
+ * Cauchy, 0 for Huber): its quadratic lies above the loss (majorise-minimise), so a step that a
+ * heading alone decides lands on its minimum instead of overshooting to the mirror residual; the
+ * model stays positive definite and the gradient is exact either way. */
 static ss_real robust_curvature(int loss, ss_real k, ss_real s) {
-    const ss_real w = robust_weight(loss, k, s), floor = SS_C(0.5) * w;
+    const ss_real w = robust_weight(loss, k, s);
     ss_real c;
     if (loss == LOSS_QUADRATIC) return SS_C(1.0);
     if (loss == SS_CHAIN_LOSS_HUBER) {
@@ -122,7 +124,7 @@ static ss_real robust_curvature(int loss, ss_real k, ss_real s) {
         const ss_real u = (s * s) / (k * k);
         c = (SS_C(1.0) - u) / ((SS_C(1.0) + u) * (SS_C(1.0) + u));
     }
-    return c > floor ? c : floor;
+    return c >= SS_C(0.5) * w ? c : w;
 }
 
 /* ---- small linear algebra ---- */
