@@ -26,7 +26,7 @@
 
 const ss_chain_settings ss_chain_settings_default = {
     SS_C(0.05),           SS_C(1.0), SS_CHAIN_HEADING_ALL, SS_CHAIN_LOSS_CAUCHY, SS_C(3.0), SS_C(0.0), 10,
-    DEFAULT_STEP_TOLERANCE_DEG, SS_C(10.0)};
+    DEFAULT_STEP_TOLERANCE_DEG, SS_C(10.0), SS_C(0.2886751345948129) /* 1/sqrt(12) */};
 
 /* Levenberg-Marquardt: damping lambda * (diag(H) + floor), lambda starting here each frame. */
 #define LAMBDA_START SS_C(1e-9)
@@ -42,6 +42,7 @@ const ss_chain_settings ss_chain_settings_default = {
 #define LOSS_QUADRATIC 2 /* the cold phase's loss (not in ss_chain_loss) */
 
 typedef struct {
+    const ss_real (*sigma_rad)[2]; /* per sensor: tilt and heading 1-sigma, rad (motion allowance included) */
     ss_real k;              /* robust threshold, heading sigmas */
     ss_real damping_floor;  /* added to diag(H) in the damping, rad^-2 */
     int loss;               /* ss_chain_loss or LOSS_QUADRATIC */
@@ -56,6 +57,7 @@ static weights weights_of(const ss_chain *chain) {
     const ss_chain_settings *s = &chain->settings;
     const ss_real heading_weight = SS_C(1.0) / (s->heading_accuracy_deg * SS_RAD_FROM_DEG);
     weights w;
+    w.sigma_rad = (const ss_real(*)[2])chain->workspace.sigma_rad;
     w.k = s->robust_threshold;
     w.damping_floor = heading_weight * heading_weight;
     w.loss = (int)s->loss;
@@ -75,9 +77,9 @@ static void sensor_weights(const ss_chain *chain, const weights *w, int i, ss_re
         *tilt = *heading = SS_C(0.0);
         return;
     }
-    *tilt = SS_C(1.0) / (chain->tilt_accuracy_deg[i] * SS_RAD_FROM_DEG);
+    *tilt = SS_C(1.0) / w->sigma_rad[i][0];
     if (w->heading == SS_CHAIN_HEADING_ALL || (w->heading == SS_CHAIN_HEADING_BASE && i == 0))
-        *heading = w->cold ? *tilt : SS_C(1.0) / (chain->heading_accuracy_deg[i] * SS_RAD_FROM_DEG);
+        *heading = w->cold ? *tilt : SS_C(1.0) / w->sigma_rad[i][1];
     else
         *heading = SS_C(0.0);
 }
@@ -501,6 +503,38 @@ static ss_status load_measurements(ss_chain *chain, input_kind kind, const ss_re
     return SS_OK;
 }
 
+/* Each sensor's accuracies this frame (workspace.sigma_rad): its own, plus the motion allowance: a sensor
+ * that turned by the world rotation vector r since the previous frame is taken to have sampled up to
+ * skew_frames * r away from the frame's instant (unsynchronised sensors), which adds skew_frames * |r_h|
+ * to its tilt's sigma and skew_frames * |r_z| to its heading's (in quadrature); then the measurements
+ * become the previous ones of the next frame. */
+static void motion_allowance(ss_chain *chain) {
+    const ss_real skew = chain->settings.skew_frames;
+    int i;
+    for (i = 0; i <= chain->robot->modules; ++i) {
+        ss_real tilt = chain->tilt_accuracy_deg[i] * SS_RAD_FROM_DEG;
+        ss_real heading = chain->heading_accuracy_deg[i] * SS_RAD_FROM_DEG;
+        if (!chain->used[i]) { /* back after a gap: its turn since then is not one frame's */
+            chain->previous_valid[i] = 0;
+            continue;
+        }
+        if (skew > SS_C(0.0) && chain->previous_valid[i]) {
+            ss_real r[9], h2, z;
+            const ss_real *m = chain->workspace.measured[i];
+            ss_matrix_multiply_transposed(m, chain->previous[i], r); /* world frame: M(t) M(t-1)^T */
+            /* rotation vector, exact for small turns (sin of the angle beyond): (r21 - r12, r02 - r20, r10 - r01) / 2 */
+            h2 = SS_C(0.25) * ((r[7] - r[5]) * (r[7] - r[5]) + (r[2] - r[6]) * (r[2] - r[6]));
+            z = SS_C(0.5) * (r[3] - r[1]);
+            tilt = SS_SQRT(tilt * tilt + skew * skew * h2);
+            heading = SS_SQRT(heading * heading + skew * skew * z * z);
+        }
+        chain->workspace.sigma_rad[i][0] = tilt;
+        chain->workspace.sigma_rad[i][1] = heading;
+        memcpy(chain->previous[i], chain->workspace.measured[i], 9 * sizeof(ss_real));
+        chain->previous_valid[i] = 1;
+    }
+}
+
 /* The direct solution (nearest U-joint angles of consecutive sensors) of the loaded measurements. A dropped
  * sensor's orientation is stood in for from its neighbour below (or, for the base, above) and the current
  * state's joint angle between them, so the joints next to it start where the state has them. */
@@ -533,10 +567,11 @@ static void direct_solution(ss_chain *chain, ss_real world_from_p0[9], ss_real j
 /* ---- the public calls ---- */
 
 static int settings_ok(const ss_chain_settings *s, ss_status *why) {
-    const ss_real values[6] = {s->tilt_accuracy_deg,  s->heading_accuracy_deg, s->robust_threshold,
-                               s->joint_limit_deg,    s->step_tolerance_deg,   s->unobservable_elevation_deg};
+    const ss_real values[7] = {s->tilt_accuracy_deg, s->heading_accuracy_deg,       s->robust_threshold,
+                               s->joint_limit_deg,   s->step_tolerance_deg,         s->unobservable_elevation_deg,
+                               s->skew_frames};
     int k;
-    for (k = 0; k < 6; ++k) {
+    for (k = 0; k < 7; ++k) {
         if (!SS_FINITE(values[k])) {
             *why = SS_ERROR_NOT_FINITE;
             return 0;
@@ -553,7 +588,7 @@ static int settings_ok(const ss_chain_settings *s, ss_status *why) {
     *why = SS_ERROR_RANGE;
     return s->tilt_accuracy_deg > 0 && s->heading_accuracy_deg > 0 && s->robust_threshold > 0 &&
            s->joint_limit_deg >= 0 && s->max_iterations >= 1 && s->step_tolerance_deg > 0 &&
-           s->unobservable_elevation_deg >= 0 && s->unobservable_elevation_deg <= 90;
+           s->unobservable_elevation_deg >= 0 && s->unobservable_elevation_deg <= 90 && s->skew_frames >= 0;
 }
 
 ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_chain_settings *settings) {
@@ -570,6 +605,7 @@ ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_c
         chain->tilt_accuracy_deg[j] = settings->tilt_accuracy_deg;
         chain->heading_accuracy_deg[j] = settings->heading_accuracy_deg;
         chain->used[j] = 1;
+        chain->previous_valid[j] = 0;
     }
     memset(chain->world_from_p0, 0, sizeof chain->world_from_p0);
     chain->world_from_p0[0] = chain->world_from_p0[4] = chain->world_from_p0[8] = SS_C(1.0);
@@ -578,7 +614,10 @@ ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_c
 }
 
 void ss_chain_reset(ss_chain *chain) {
-    if (chain != NULL) chain->started = 0;
+    int i;
+    if (chain == NULL) return;
+    chain->started = 0;
+    for (i = 0; i <= SS_MAX_MODULES; ++i) chain->previous_valid[i] = 0;
 }
 
 ss_status ss_chain_set_sensor_accuracy(ss_chain *chain, int sensor, ss_real tilt_accuracy_deg,
@@ -634,13 +673,15 @@ static void fill_health(const ss_chain *chain, int k, int iterations, int conver
     for (i = 0; i <= n; ++i) {
         const ss_real *e = chain->workspace.point[k].error[i];
         const ss_real psi = chain->workspace.point[k].heading_rad[i];
-        const ss_real threshold_rad = s->robust_threshold * chain->heading_accuracy_deg[i] * SS_RAD_FROM_DEG;
+        const ss_real threshold_rad = s->robust_threshold * chain->workspace.sigma_rad[i][1];
         health->heading_residual_deg[i] = psi * SS_DEG_FROM_RAD; /* a dropped sensor's error is the identity: 0 */
         health->tilt_residual_deg[i] = SS_ATAN2(SS_SQRT(e[6] * e[6] + e[7] * e[7]), e[8]) * SS_DEG_FROM_RAD;
         health->distrusted[i] = (unsigned char)(chain->used[i] && s->heading == SS_CHAIN_HEADING_ALL &&
                                                 SS_FABS(psi) > threshold_rad);
         health->distrusted_count += health->distrusted[i];
         health->dropped[i] = (unsigned char)!chain->used[i];
+        health->tilt_sigma_deg[i] = chain->used[i] ? chain->workspace.sigma_rad[i][0] * SS_DEG_FROM_RAD : SS_C(0.0);
+        health->heading_sigma_deg[i] = chain->used[i] ? chain->workspace.sigma_rad[i][1] * SS_DEG_FROM_RAD : SS_C(0.0);
         health->dropped_count += health->dropped[i];
     }
     for (i = 0; i < n; ++i) {
@@ -727,6 +768,7 @@ static ss_status chain_one(ss_chain *chain, input_kind kind, const ss_real *in, 
     tolerance = chain->settings.step_tolerance_deg * SS_RAD_FROM_DEG;
     st = load_measurements(chain, kind, in);
     if (st != SS_OK) return st;
+    motion_allowance(chain);
     if (chain->started == 0) {
         direct_solution(chain, POINT(chain, cur)->world_from_p0, POINT(chain, cur)->joint_deg);
     } else {
@@ -815,7 +857,7 @@ ss_status ss_chain_from_quaternion_batch(ss_chain *chain, size_t frames, const s
 ss_status ss_chain_residuals(const ss_chain *chain, const ss_real *world_from_platform, const ss_real world_from_p0[9],
                              const ss_real *joint_deg, ss_real *residual, ss_real *jacobian) {
     ss_real platform[SS_MAX_MODULES + 1][9], joints[SS_MAX_MODULES][2];
-    ss_real axis[SS_MAX_MODULES][6];
+    ss_real axis[SS_MAX_MODULES][6], sigma[SS_MAX_MODULES + 1][2];
     const ss_robot *robot;
     weights w;
     int n, i, j, k, cols;
@@ -826,6 +868,11 @@ ss_status ss_chain_residuals(const ss_chain *chain, const ss_real *world_from_pl
     n = robot->modules;
     cols = 2 * n + 3;
     w = weights_of(chain);
+    for (i = 0; i <= n; ++i) { /* the sensors' own accuracies: no motion allowance */
+        sigma[i][0] = chain->tilt_accuracy_deg[i] * SS_RAD_FROM_DEG;
+        sigma[i][1] = chain->heading_accuracy_deg[i] * SS_RAD_FROM_DEG;
+    }
+    w.sigma_rad = (const ss_real(*)[2])sigma;
     for (k = 0; k < 9 * (n + 1); ++k)
         if (chain->used[k / 9] && !SS_FINITE(world_from_platform[k])) return SS_ERROR_NOT_FINITE;
     for (j = 0; j < n; ++j) {

@@ -595,6 +595,54 @@ static void test_sensor_accuracy(void) {
     check(g_chain.heading_accuracy_deg[6] == s.heading_accuracy_deg, "initialise resets the sensors' accuracies");
 }
 
+/* The motion allowance: a sensor turning by r between frames gets skew_frames * r on its sigmas. */
+static void test_motion_allowance(void) {
+    fixture f;
+    ss_real base[9], joint[2 * MAXN], w[9 * (MAXN + 1)];
+    result out;
+    ss_chain_settings s = ss_chain_settings_default;
+    ss_chain_health h;
+    const double turn_deg = 2.0, yaw_deg = 3.0; /* sensor 5 tilts about the world x by 2 deg and turns 3 deg about z */
+    double tilt_want, heading_want;
+    int i, own = 1;
+    make_robot(&f, 6, SS_JOINT_ORDER_YX);
+    result_init(&out);
+    check(fabs((double)s.skew_frames - 1.0 / sqrt(12.0)) < 1e-6, "default skew_frames 1/sqrt(12)");
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    base_from_rpy(1.5, -2.0, 35.0, base);
+    motion(f.n, 1.0, 20.0, joint);
+    platforms(&f, base, joint, w);
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &h);
+    for (i = 0; i <= f.n; ++i)
+        own &= fabs((double)h.tilt_sigma_deg[i] - 0.05) < 1e-6 && fabs((double)h.heading_sigma_deg[i] - 1.0) < 1e-5;
+    check(own, "first frame: every sensor's own accuracies (nothing to compare with)");
+    {
+        ss_real rx[9], rz[9], t[9], m[9];
+        const ss_real rpy_x[3] = {(ss_real)turn_deg, 0, 0}, rpy_z[3] = {0, 0, (ss_real)yaw_deg};
+        ss_matrix_from_euler_deg(rpy_x, rx);
+        ss_matrix_from_euler_deg(rpy_z, rz);
+        ss_matrix_multiply(rz, rx, t);
+        ss_matrix_multiply(t, w + 9 * 5, m);
+        memcpy(w + 9 * 5, m, sizeof m);
+    }
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &h);
+    tilt_want = sqrt(0.05 * 0.05 + pow(s.skew_frames * sin(turn_deg * PI_D / 180.0) * 180.0 / PI_D, 2));
+    heading_want = sqrt(1.0 + pow(s.skew_frames * yaw_deg, 2));
+    check(fabs((double)h.tilt_sigma_deg[5] - tilt_want) < 0.02 * tilt_want,
+          "sensor 5 tilted 2 deg in a frame: tilt sigma %.4f deg (about %.4f)", (double)h.tilt_sigma_deg[5], tilt_want);
+    check(fabs((double)h.heading_sigma_deg[5] - heading_want) < 0.02 * heading_want,
+          "and turned 3 deg: heading sigma %.4f deg (about %.4f)", (double)h.heading_sigma_deg[5], heading_want);
+    check(fabs((double)h.tilt_sigma_deg[4] - 0.05) < 1e-6, "a still sensor keeps its own tilt accuracy");
+    s.skew_frames = 0;
+    ss_chain_initialise(&g_chain, &f.robot, &s);
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &h);
+    platforms(&f, base, joint, w);
+    ss_chain_from_matrix(&g_chain, w, &out.shape, &h);
+    check(fabs((double)h.tilt_sigma_deg[5] - 0.05) < 1e-6, "skew_frames 0: no allowance");
+    s.skew_frames = -0.1;
+    check(ss_chain_initialise(&g_chain, &f.robot, &s) == SS_ERROR_RANGE, "negative skew_frames: SS_ERROR_RANGE");
+}
+
 /* Dropped sensors (missing or stale): NaN input not read, the gap spanned by the chain, joint n held without Pn. */
 static void test_dropped_sensors(void) {
     enum { T = 120, DROP_FROM = 40, DROP_TO = 80 };
@@ -650,8 +698,13 @@ static void test_dropped_sensors(void) {
     check(ok, "dropped sensors: every call SS_OK (NaN in a dropped sensor is not read)");
     check(flags_ok, "dropped sensors: exactly sensors 4 and 10 reported dropped while dropped, none distrusted");
     check(held_ok, "dropped top sensor: joint 10 held at its last value (%.3f, %.3f deg)", (double)held[0], (double)held[1]);
-    check(chain_worst < 0.25 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
+#ifdef SS_USE_FLOAT /* what no sensor sees is held by the damping alone: rounding moves it more in float */
+    check(chain_worst < 0.35 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
           chain_worst, direct_worst);
+#else
+    check(chain_worst < 0.2 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
+          chain_worst, direct_worst);
+#endif
     check(chain.joint[9][0] != held[0], "after the drop the top joint follows its sensor again");
     for (i = 0; i <= f.n; ++i) used[i] = 0;
     check(ss_chain_set_sensors_used(&g_chain, used) == SS_ERROR_ARGUMENT && g_chain.used[0] == 1,
@@ -800,6 +853,7 @@ int main(void) {
     test_joint_limits();
     test_unobservable();
     test_sensor_accuracy();
+    test_motion_allowance();
     test_dropped_sensors();
     test_inputs_and_errors();
     return check_summary();

@@ -230,12 +230,14 @@ struct ChainHealthBuffer {
     bool single;
     std::vector<int32_t> iterations, at_limit_count;
     std::vector<uint8_t> converged, distrusted, dropped, unobservable;
-    std::vector<double> cost, heading_residual_deg, tilt_residual_deg, normal_elevation_deg, world_from_p0;
+    std::vector<double> cost, heading_residual_deg, tilt_residual_deg, tilt_sigma_deg, heading_sigma_deg,
+        normal_elevation_deg, world_from_p0;
     ChainHealthBuffer(size_t modules_, long frames_)
         : modules(modules_), frames(frames_ < 0 ? 1 : (size_t)frames_), single(frames_ < 0), iterations(frames),
           at_limit_count(frames), converged(frames), distrusted(frames * (modules + 1)), dropped(frames * (modules + 1)),
           unobservable(frames * modules),
           cost(frames), heading_residual_deg(frames * (modules + 1)), tilt_residual_deg(frames * (modules + 1)),
+          tilt_sigma_deg(frames * (modules + 1)), heading_sigma_deg(frames * (modules + 1)),
           normal_elevation_deg(frames * modules), world_from_p0(frames * 9) {}
 
     void store(size_t f, const ss_chain_health &h) {
@@ -249,6 +251,8 @@ struct ChainHealthBuffer {
         std::copy(h.unobservable, h.unobservable + n, unobservable.begin() + f * n);
         std::copy(h.heading_residual_deg, h.heading_residual_deg + b, heading_residual_deg.begin() + f * b);
         std::copy(h.tilt_residual_deg, h.tilt_residual_deg + b, tilt_residual_deg.begin() + f * b);
+        std::copy(h.tilt_sigma_deg, h.tilt_sigma_deg + b, tilt_sigma_deg.begin() + f * b);
+        std::copy(h.heading_sigma_deg, h.heading_sigma_deg + b, heading_sigma_deg.begin() + f * b);
         std::copy(h.normal_elevation_deg, h.normal_elevation_deg + n, normal_elevation_deg.begin() + f * n);
         std::copy(h.world_from_p0, h.world_from_p0 + 9, world_from_p0.begin() + f * 9);
     }
@@ -277,7 +281,7 @@ struct ChainEstimator {
     ChainEstimator(const Kinematics &k, double tilt_accuracy_deg, double heading_accuracy_deg,
                    const std::string &heading, const std::string &loss, double robust_threshold,
                    double joint_limit_deg, int max_iterations, double step_tolerance_deg,
-                   double unobservable_elevation_deg)
+                   double unobservable_elevation_deg, double skew_frames)
         : kin(k) {
         ss_chain_settings s = ss_chain_settings_default;
         s.tilt_accuracy_deg = tilt_accuracy_deg;
@@ -294,11 +298,12 @@ struct ChainEstimator {
         s.max_iterations = max_iterations;
         s.step_tolerance_deg = step_tolerance_deg;
         s.unobservable_elevation_deg = unobservable_elevation_deg;
+        s.skew_frames = skew_frames;
         const ss_status st = ss_chain_initialise(&chain, &kin.robot, &s);
         if (st != SS_OK)
             throw nb::value_error((std::string("chain estimator settings: ") + ss_status_string(st) +
                                    " (accuracies, robust_threshold and step_tolerance_deg > 0, joint_limit_deg >= 0, "
-                                   "max_iterations >= 1, unobservable_elevation_deg in 0..90)").c_str());
+                                   "max_iterations >= 1, unobservable_elevation_deg in 0..90, skew_frames >= 0)").c_str());
     }
     ChainEstimator(const ChainEstimator &) = delete;
 
@@ -503,18 +508,21 @@ NB_MODULE(_core, m) {
         .def_prop_ro("unobservable", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.unobservable, h.dims({h.modules})); })
         .def_prop_ro("heading_residual_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.heading_residual_deg, h.dims({h.modules + 1})); })
         .def_prop_ro("tilt_residual_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.tilt_residual_deg, h.dims({h.modules + 1})); })
+        .def_prop_ro("tilt_sigma_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.tilt_sigma_deg, h.dims({h.modules + 1})); })
+        .def_prop_ro("heading_sigma_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.heading_sigma_deg, h.dims({h.modules + 1})); })
         .def_prop_ro("normal_elevation_deg", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.normal_elevation_deg, h.dims({h.modules})); })
         .def_prop_ro("world_from_p0", [](nb::handle self) { auto &h = nb::cast<ChainHealthBuffer &>(self); return health_view(self, h.world_from_p0, h.dims({3, 3})); });
     nb::class_<ChainEstimator>(m, "ChainEstimator")
         .def(nb::init<const Kinematics &, double, double, const std::string &, const std::string &, double, double, int,
-                      double, double>(),
+                      double, double, double>(),
              nb::arg("kinematics"), nb::arg("tilt_accuracy_deg") = ss_chain_settings_default.tilt_accuracy_deg,
              nb::arg("heading_accuracy_deg") = ss_chain_settings_default.heading_accuracy_deg,
              nb::arg("heading") = "all", nb::arg("loss") = "cauchy",
              nb::arg("robust_threshold") = ss_chain_settings_default.robust_threshold,
              nb::arg("joint_limit_deg") = 0.0, nb::arg("max_iterations") = ss_chain_settings_default.max_iterations,
              nb::arg("step_tolerance_deg") = ss_chain_settings_default.step_tolerance_deg,
-             nb::arg("unobservable_elevation_deg") = ss_chain_settings_default.unobservable_elevation_deg)
+             nb::arg("unobservable_elevation_deg") = ss_chain_settings_default.unobservable_elevation_deg,
+             nb::arg("skew_frames") = ss_chain_settings_default.skew_frames)
         .def("estimate", [](ChainEstimator &c, InArray in, ShapeBuffer &out, nb::object health) { return c.estimate(Input::euler, in, out, health); },
              nb::arg("euler_deg"), nb::arg("out"), nb::arg("health") = nb::none())
         .def("estimate_quaternion", [](ChainEstimator &c, InArray in, ShapeBuffer &out, nb::object health) { return c.estimate(Input::quaternion, in, out, health); },

@@ -60,9 +60,11 @@ typedef struct {
     int max_iterations;                 /**< Levenberg-Marquardt linearisations per frame, >= 1 */
     ss_real step_tolerance_deg;         /**< converged when no unknown moves by more than this in an iteration, deg, > 0 */
     ss_real unobservable_elevation_deg; /**< a joint is reported heading-unobservable when its cross-piece normal is within this of the horizontal plane, deg, 0..90 */
+    ss_real skew_frames;                /**< motion allowance, >= 0: the spread (1-sigma) of the sensors' sampling instants about the frame's, in frame periods; a sensor that turned by r since the previous frame gets skew_frames * r added (in quadrature) to its tilt and heading sigmas. Default 1/sqrt(12) = 0.289: unsynchronised sensors sampling once a frame at random phases; 0: sensors sampled at the same instant */
 } ss_chain_settings;
 
-/** WT901 accuracies, all headings under a Cauchy loss with k = 3, no joint limits, 10 iterations. */
+/** WT901 accuracies, all headings under a Cauchy loss with k = 3, no joint limits, 10 iterations,
+ * unsynchronised sensors (skew_frames 1/sqrt(12)). */
 extern const ss_chain_settings ss_chain_settings_default;
 
 /** What the estimator says about one frame (docs/estimators.md, "Health"). */
@@ -79,6 +81,8 @@ typedef struct {
     unsigned char unobservable[SS_MAX_MODULES];     /**< per joint 1..n: 1 when normal_elevation_deg < unobservable_elevation_deg: its rotation about the vertical is seen by no tilt */
     ss_real heading_residual_deg[SS_MAX_MODULES + 1]; /**< per sensor: measured minus fitted heading (rotation about the world vertical), deg, [-180, 180]; reported for every sensor, used or not */
     ss_real tilt_residual_deg[SS_MAX_MODULES + 1];    /**< per sensor: angle between the measured and the fitted vertical, deg, >= 0 */
+    ss_real tilt_sigma_deg[SS_MAX_MODULES + 1];       /**< per sensor: the tilt accuracy used this frame (its own and the motion allowance), deg; 0 when dropped */
+    ss_real heading_sigma_deg[SS_MAX_MODULES + 1];    /**< per sensor: the heading accuracy used this frame, deg (distrusted beyond robust_threshold times this); 0 when dropped */
     ss_real normal_elevation_deg[SS_MAX_MODULES];     /**< per joint: elevation of its cross-piece normal above the horizontal plane, deg, 0..90 (90: upright) */
     ss_real world_from_p0[9];                         /**< the fitted base orientation (row-major); its azimuth is the magnetometers' (ALL), the base sensor's (BASE) or held (NONE) */
 } ss_chain_health;
@@ -96,8 +100,11 @@ typedef struct {
     ss_real tilt_accuracy_deg[SS_MAX_MODULES + 1];    /**< per sensor P0..Pn, deg: the settings' unless ss_chain_set_sensor_accuracy changed it */
     ss_real heading_accuracy_deg[SS_MAX_MODULES + 1]; /**< per sensor P0..Pn, deg: likewise */
     unsigned char used[SS_MAX_MODULES + 1];           /**< per sensor: 1 its residuals are in the fit, 0 dropped (ss_chain_set_sensors_used) */
+    ss_real previous[SS_MAX_MODULES + 1][9];          /**< per sensor: its last measured world_from_platform (the motion allowance) */
+    unsigned char previous_valid[SS_MAX_MODULES + 1]; /**< per sensor: 1 once previous holds a measurement (0 after ss_chain_reset) */
     struct {                       /* workspace: one frame's scratch */
         int cold;                                /* 1 during a cold start's least-squares phase */
+        ss_real sigma_rad[SS_MAX_MODULES + 1][2]; /* this frame's tilt and heading 1-sigma per sensor, rad */
         ss_real measured[SS_MAX_MODULES + 1][9]; /* world_from_platform from the sensors */
         struct {
             ss_real world_from_p0[9];
@@ -124,7 +131,8 @@ typedef struct {
  */
 ss_status ss_chain_initialise(ss_chain *chain, const ss_robot *robot, const ss_chain_settings *settings);
 
-/** Forget the warm start: the next frame starts again from the direct solution. */
+/** Forget the warm start and the previous measurements: the next frame starts again from the direct
+ * solution, without motion allowance. */
 void ss_chain_reset(ss_chain *chain);
 
 /**
