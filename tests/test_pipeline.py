@@ -91,7 +91,7 @@ def robot3():
 # ---- estimator and calibration hooks ----
 
 def test_unknown_estimator_lists_the_available_ones(robot3):
-    with pytest.raises(ValueError, match=r"unknown estimator 'kalman'; available: direct"):
+    with pytest.raises(ValueError, match=r"unknown estimator 'kalman'; available: chain, direct$"):
         make_estimator("kalman", robot3)
     assert isinstance(make_estimator("direct", robot3), DirectEstimator)
 
@@ -528,7 +528,7 @@ def test_open_without_a_browser_says_so_with_the_address(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("extra, message", [
     (["--calibration", "cal.toml"], "cal.toml: calibration file not found"),
-    (["--estimator", "kalman"], "unknown estimator 'kalman'; available: direct"),
+    (["--estimator", "kalman"], "unknown estimator 'kalman'; available: chain, direct"),
     (["--record", "."], "a recording is already there"),
 ])
 def test_run_refuses_bad_options_with_exit_2(tmp_path, extra, message):

@@ -3,7 +3,8 @@
 Imports only the C extension (snakesense._core); every other package builds on this one.
 """
 
-from .parts import JOINT_ORDERS, Geometry, RobotFileError, Sensor, Tool
+from .parts import HEADING_MODES, JOINT_ORDERS, EstimatorSettings, Geometry, RobotFileError, Sensor, Tool
 from .robot import Robot, Shape
 
-__all__ = ["Geometry", "JOINT_ORDERS", "Robot", "RobotFileError", "Sensor", "Shape", "Tool"]
+__all__ = ["EstimatorSettings", "Geometry", "HEADING_MODES", "JOINT_ORDERS", "Robot", "RobotFileError", "Sensor", "Shape",
+           "Tool"]

@@ -6,7 +6,7 @@ Conventions (frames, Euler order, joint orders, units) are in docs/conventions.m
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -15,8 +15,8 @@ import numpy as np
 from .. import _core
 from . import robotfile
 from .calibration import Calibration, load_calibration
-from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, Geometry, RobotFileError, Sensor,
-                    Tool)
+from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, EstimatorSettings, Geometry,
+                    RobotFileError, Sensor, Tool)
 from .urdf import urdf_from_robot
 
 
@@ -106,6 +106,7 @@ class Robot:
     joint_effort_nm: float = DEFAULT_JOINT_EFFORT_NM          # URDF only: <limit effort>
     joint_velocity_deg_s: float = DEFAULT_JOINT_VELOCITY_DEG_S  # URDF only: <limit velocity>
     geometry: Geometry = field(default_factory=Geometry)       # URDF only: visuals, collisions, inertias
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)  # the chain estimator's settings
     _kin: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -141,11 +142,19 @@ class Robot:
         platforms = sorted(s.platform for s in sensors)
         if platforms != list(range(self.modules + 1)):
             raise ValueError(f"sensors must name each platform 0..{self.modules} once, got platforms {platforms}")
-        sensors = tuple(sorted((Sensor(s.platform, s.node, s.port, s.can_id, tuple(float(v) for v in s.rpy_deg))
-                                for s in sensors), key=lambda s: s.platform))
+        sensors = tuple(sorted((replace(s, rpy_deg=tuple(float(v) for v in s.rpy_deg)) for s in sensors),
+                               key=lambda s: s.platform))
         for s in sensors:
             if len(s.rpy_deg) != 3 or not all(math.isfinite(v) for v in s.rpy_deg):
                 raise ValueError(f"sensor on platform {s.platform}: rpy_deg must be 3 finite numbers, got {s.rpy_deg}")
+            for key in ("tilt_accuracy_deg", "heading_accuracy_deg"):
+                v = getattr(s, key)
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or
+                                      not (math.isfinite(v) and v > 0)):
+                    raise ValueError(f"sensor on platform {s.platform}: {key} must be a finite number > 0, got {v!r}")
+        if not isinstance(self.estimator, EstimatorSettings):
+            raise ValueError(f"estimator must be a snakesense.model.parts.EstimatorSettings, got "
+                             f"{type(self.estimator).__name__}")
         object.__setattr__(self, "sensors", sensors)
         kin = _core.Kinematics(self.modules, self.joint_order, list(self.d1_mm), list(self.d2_mm),
                                list(tool.xyz_mm), list(tool.rpy_deg))

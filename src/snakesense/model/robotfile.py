@@ -19,6 +19,16 @@
     port = "/dev/ttyUSB0"    # serial port of a WT901 on USB (serial: sources)
     can_id = 0x50            # 11-bit CAN id of a WitMotion CAN sensor (not 0x100..0x1FF)
     rpy_deg = [0, 0, 0]      # mounting rotation platform_from_sensor, ZYX like the sensors
+    heading_accuracy_deg = 5.0  # optional, > 0: this sensor's accuracies for the chain estimator
+                                # (and tilt_accuracy_deg); default: [estimator]'s
+    [estimator]              # optional: the chain estimator's settings (docs/estimators.md)
+    heading = "all"          # "all", "base" or "none": which magnetometer headings it uses
+    tilt_accuracy_deg = 0.05     # > 0, default: the sensor profile's (WT901 datasheet)
+    heading_accuracy_deg = 1.0   # > 0, likewise
+    skew_frames = 0.289      # 0..10: the sensors' sampling spread in frame periods (motion allowance;
+                             # 1/sqrt(12): unsynchronised, 0: sampled together)
+    loss = "cauchy"          # or "huber"; robust_threshold = 3.0 (> 0, heading sigmas),
+                             # max_iterations = 10 (1..1000), unobservable_elevation_deg = 10.0 (0..90)
     [geometry]               # optional: the bodies as the URDF draws them (parts.Geometry)
     platform_radius_mm = 20.0  # and platform_thickness_mm, link_radius_mm, joint_block_mm,
                                # g_radius_mm, platform_mass_kg, joint_mass_kg (all > 0)
@@ -37,16 +47,17 @@ from pathlib import Path
 from typing import Any
 
 from .. import _core
-from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT_ORDERS, Geometry, RobotFileError,
-                    Sensor, Tool)
+from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, HEADING_MODES, JOINT_ORDERS, LOSSES,
+                    EstimatorSettings, Geometry, RobotFileError, Sensor, Tool)
 from .tomlfile import read_toml
 
 _TOP_KEYS = ("name", "modules", "d1_mm", "d2_mm", "joint_order", "joint_limit_deg", "joint_effort_nm",
-             "joint_velocity_deg_s", "tool", "module", "sensors", "geometry")
+             "joint_velocity_deg_s", "tool", "module", "sensors", "geometry", "estimator")
 _GEOMETRY_KEYS = tuple(Geometry.__dataclass_fields__)  # each ends with its unit: _mm or _kg
 _TOOL_KEYS = ("xyz_mm", "rpy_deg")
 _MODULE_KEYS = ("d1_mm", "d2_mm")
-_SENSOR_KEYS = ("platform", "node", "port", "can_id", "rpy_deg")
+_SENSOR_KEYS = ("platform", "node", "port", "can_id", "rpy_deg", "tilt_accuracy_deg", "heading_accuracy_deg")
+_ESTIMATOR_KEYS = tuple(EstimatorSettings.__dataclass_fields__)
 MAX_NODE = 63                           # snakesense CAN node ids 0..63 (docs/can.md)
 MAX_CAN_ID = 0x7FF                      # standard 11-bit CAN ids
 SNAKESENSE_CAN_IDS = range(0x100, 0x200)  # 0x100 + k .. 0x1C0 + k: the snakesense protocol's own ids
@@ -172,10 +183,45 @@ def robot_arguments(data: dict, source: str = "<dict>") -> dict[str, Any]:
             d2_mm[j - 1] = c.length(table, "d2_mm", where)
 
     sensors = _sensors(c, data.get("sensors"), modules) if "sensors" in data else ()
+    estimator = _estimator(c, data["estimator"]) if "estimator" in data else EstimatorSettings()
 
     return dict(modules=modules, d1_mm=d1_mm, d2_mm=d2_mm, joint_order=joint_order, tool=tool, name=name,
                 joint_limit_deg=float(joint_limit_deg), sensors=sensors, joint_effort_nm=effort,
-                joint_velocity_deg_s=velocity, geometry=geometry)
+                joint_velocity_deg_s=velocity, geometry=geometry, estimator=estimator)
+
+
+def _estimator(c: _Checker, table: Any) -> EstimatorSettings:
+    """The [estimator] table (the chain estimator's settings, docs/estimators.md)."""
+    where = "[estimator]: "
+    if not isinstance(table, dict):
+        raise c.error("", f"key 'estimator' must be a table [estimator], got {_type_name(table)}")
+    c.unknown_keys(table, _ESTIMATOR_KEYS, where)
+    values: dict[str, Any] = {}
+    for key in ("tilt_accuracy_deg", "heading_accuracy_deg"):
+        if key in table:
+            values[key] = c.positive(table, key, "degrees", where)
+    if "robust_threshold" in table:
+        values["robust_threshold"] = c.positive(table, "robust_threshold", "heading sigmas", where)
+    for key, choices, meaning in (("heading", HEADING_MODES, "which magnetometer headings the chain uses"),
+                                  ("loss", LOSSES, "the robust loss on the headings")):
+        if key in table:
+            if table[key] not in choices:
+                listed = ", ".join(f'"{v}"' for v in choices)
+                raise c.error(where, f"key '{key}' must be one of {listed} ({meaning}), got {table[key]!r}")
+            values[key] = table[key]
+    if "max_iterations" in table:
+        values["max_iterations"] = c.integer(table, "max_iterations", 1, 1000, where, "linearisations per frame")
+    if "unobservable_elevation_deg" in table:
+        v = table["unobservable_elevation_deg"]
+        if not _is_number(v) or not (math.isfinite(v) and 0 <= v <= 90):
+            raise c.error(where, f"key 'unobservable_elevation_deg' must be a number in [0, 90] degrees, got {v!r}")
+        values["unobservable_elevation_deg"] = float(v)
+    if "skew_frames" in table:
+        v = table["skew_frames"]
+        if not _is_number(v) or not (math.isfinite(v) and 0 <= v <= 10):
+            raise c.error(where, f"key 'skew_frames' must be a number in [0, 10] frame periods, got {v!r}")
+        values["skew_frames"] = float(v)
+    return EstimatorSettings(**values)
 
 
 def _sensors(c: _Checker, tables: Any, modules: int) -> tuple[Sensor, ...]:
@@ -215,13 +261,15 @@ def _sensors(c: _Checker, tables: Any, modules: int) -> tuple[Sensor, ...]:
                 raise c.error(where, f"key 'can_id' 0x{can_id:03X} is in 0x100..0x1FF, the snakesense "
                                      "protocol's own ids (docs/can.md); give the WitMotion sensor another id")
         rpy_deg = c.triple(table, "rpy_deg", "degrees", where) if "rpy_deg" in table else (0.0, 0.0, 0.0)
+        accuracy = {key: c.positive(table, key, "degrees", where)
+                    for key in ("tilt_accuracy_deg", "heading_accuracy_deg") if key in table}
         if node is not None:
             claim("node", node, str(node), f"[[sensors]] {k} (platform {platform}): ", "node" not in table)
         if port is not None:
             claim("port", port, repr(port), f"[[sensors]] {k} (platform {platform}): ")
         if can_id is not None:
             claim("can_id", can_id, f"0x{can_id:03X}", f"[[sensors]] {k} (platform {platform}): ")
-        sensors.append(Sensor(platform, node, port, can_id, rpy_deg))
+        sensors.append(Sensor(platform, node, port, can_id, rpy_deg, **accuracy))
     missing = [p for p in range(modules + 1) if ("platform", p) not in owner]
     if missing:
         listed = ", ".join(map(str, missing))
