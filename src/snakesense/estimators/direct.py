@@ -3,7 +3,7 @@ corrected (docs/conventions.md), computed by the C core (robot.shape)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +21,7 @@ class DirectEstimator:
     """
 
     name = "direct"
+    health = None  # no per-frame health figures (the twist in the Shape is this estimator's health signal)
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -47,3 +48,13 @@ class DirectEstimator:
         out.p0_from_body[body:] = np.nan
         out.rpy_deg[body:] = np.nan
         return out
+
+    def estimate_batch(self, angles: Any, kind: str = "euler", threads: int = 0,
+                       out: Shape | None = None) -> tuple[Shape, None]:
+        """Frames (T, n+1, 3) Euler angles (kind "euler") or (T, n+1, 4) quaternions -> (Shape, None);
+        frames are independent, so a batch is split over ``threads`` (0: all cores)."""
+        if kind == "euler":
+            return self.robot.shape(angles, out=out, threads=threads), None
+        if kind == "quaternion":
+            return self.robot.shape_from_quaternion(angles, out=out, threads=threads), None
+        raise ValueError(f'kind must be "euler" or "quaternion", got {kind!r}')

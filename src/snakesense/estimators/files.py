@@ -1,18 +1,20 @@
 """An estimator over a whole file: ANGLES.csv in, SHAPE.csv out, streamed chunk by chunk
-(``snakesense shape``; formats: docs/formats.md)."""
+(``snakesense shape``; formats: docs/formats.md). The chain estimator runs the rows in order, each
+warm-started from the one before, across chunks, and adds its health columns."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
 from ..io.atomic import atomic_output
 from ..io.csv import CsvError, ShapeWriter, read_angles
 from ..model import Robot, Shape
+from . import make_estimator
 
 
 @dataclass
@@ -32,6 +34,13 @@ class ShapeStats:
     read_s: float = 0.0
     compute_s: float = 0.0
     write_s: float = 0.0
+    estimator: str = "direct"
+    # the chain estimator's health over the file (0 for direct): rows with a distrusted sensor, rows
+    # not converged in max_iterations, rows with a heading-unobservable joint, iterations in all
+    distrusted_rows: int = 0
+    unconverged_rows: int = 0
+    unobservable_rows: int = 0
+    iterations: int = 0
 
     def add(self, t_s: np.ndarray, shape: Shape) -> None:
         if self.rows == 0:
@@ -48,10 +57,18 @@ class ShapeStats:
             self.max_twist_joint = int(j) + 1
             self.max_twist_t_s = float(t_s[k])
 
+    def add_health(self, health: Any) -> None:
+        self.distrusted_rows += int(np.asarray(health.distrusted).any(axis=1).sum())
+        self.unconverged_rows += int((~np.asarray(health.converged)).sum())
+        self.unobservable_rows += int(np.asarray(health.unobservable).any(axis=1).sum())
+        self.iterations += int(np.sum(health.iterations))
+
 
 def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
-              progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 20000) -> ShapeStats:
-    """Stream ANGLES.csv through robot.shape into SHAPE.csv (written atomically), chunk by chunk.
+              progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 20000,
+              estimator: str = "direct", options: dict[str, Any] | None = None) -> ShapeStats:
+    """Stream ANGLES.csv through the estimator (ESTIMATORS; ``options`` its keyword arguments) into
+    SHAPE.csv (written atomically), chunk by chunk.
 
     progress(stage, done, total) is called after each chunk: stage "rows", rows done of the
     reader's estimate of the total (None when it has none; the estimate may be low).
@@ -59,12 +76,12 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     report = progress if progress is not None else (lambda stage, done, total: None)
     if Path(output_path).resolve() == Path(angles_path).resolve():
         raise ValueError(f"{output_path}: the output would overwrite the input")
-    stats = ShapeStats()
+    est = make_estimator(estimator, robot, **(options or {}))
+    stats = ShapeStats(estimator=est.name)
     start = time.perf_counter()
     with read_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out:
         report("rows", 0, reader.rows_total_estimate)
-        writer = ShapeWriter(out, robot)
-        compute = robot.shape if reader.kind == "euler" else robot.shape_from_quaternion
+        writer = ShapeWriter(out, robot, chain=est.health is not None)
         chunks = iter(reader)
         while True:
             t0 = time.perf_counter()
@@ -74,13 +91,15 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
             if chunk is None:
                 break
             try:
-                shape = compute(chunk.angles, threads=threads)
+                shape, health = est.estimate_batch(chunk.angles, reader.kind, threads=threads)
             except ValueError as e:  # the reader checks cells; anything left is named by row here
                 raise CsvError(f"{angles_path}:{chunk.line[0]}-{chunk.line[-1]}: {e}") from None
             stats.add(chunk.t_s, shape)
+            if health is not None:
+                stats.add_health(health)
             t2 = time.perf_counter()
             stats.compute_s += t2 - t1
-            writer.write(chunk.t_s, shape)
+            writer.write(chunk.t_s, shape, health)
             stats.write_s += time.perf_counter() - t2
             report("rows", stats.rows, reader.rows_total_estimate)
         t0 = time.perf_counter()

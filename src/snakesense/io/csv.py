@@ -11,7 +11,8 @@ reported as ``FILE:LINE: column 'NAME' (column C): ...`` (LINE 1 is the header, 
 SHAPE.csv, written by ``ShapeWriter``: columns ``shape_columns(robot)`` (the joint angles, the
 poses, then each joint's residual twist). Lengths (mm) and angles (degrees) have exactly 6
 decimals (rounded as printf's %.6f); ``t_s`` has up to 6 decimals (trailing zeros dropped, at
-least one kept). A live run's recording adds a last ``status`` column (``frame_status``).
+least one kept). With the chain estimator, its health columns follow (``chain_columns``). A live
+run's recording adds a last ``status`` column (``frame_status``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import itertools
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Any, Iterator
 
 import numpy as np
 
@@ -302,6 +303,44 @@ def shape_table(t_s: np.ndarray, shape: Shape) -> np.ndarray:
     return table
 
 
+# ---- the chain estimator's health columns of SHAPE.csv ----
+
+def chain_columns(robot: Robot) -> list[str]:
+    """The chain estimator's health columns of SHAPE.csv (docs/formats.md), after ``shape_columns``:
+    chain_iterations, chain_converged, chain_at_limit, j1_unobservable .. jN_unobservable (integers),
+    chain_cost, s0_heading_residual_deg .. sN_heading_residual_deg (6 decimals; empty for a sensor left
+    out), chain_distrusted (the distrusted sensors' platforms joined by +, ``P3+P7``, or empty)."""
+    n, b = robot.modules, robot.sensor_count
+    return (["chain_iterations", "chain_converged", "chain_at_limit"] + [f"j{j}_unobservable" for j in range(1, n + 1)]
+            + ["chain_cost"] + [f"s{i}_heading_residual_deg" for i in range(b)] + ["chain_distrusted"])
+
+
+def platform_list(flags: np.ndarray) -> str:
+    """``P3+P7`` for flags set at platforms 3 and 7 (the grammar of ``frame_status``), "" for none."""
+    return "+".join(f"P{i}" for i in np.flatnonzero(flags))
+
+
+def chain_cells(health: Any) -> list[bytes]:
+    """The chain columns of T frames as CSV text, one cell group per row (no line ends; ``chain_columns``).
+
+    health: the frames' ChainHealth (snakesense.estimators.chain): iterations, converged,
+    at_limit_count (T,), unobservable (T, n), cost (T,), heading_residual_deg (T, n+1), distrusted (T, n+1).
+    """
+    frames = len(health.cost)
+    flags = np.column_stack([health.iterations, health.converged, health.at_limit_count, health.unobservable])
+    figures = np.column_stack([health.cost, health.heading_residual_deg])
+    ints = _core.format_rows(np.ascontiguousarray(flags, dtype=np.float64), 0, False).split(b"\n")
+    text = _core.format_rows(np.ascontiguousarray(figures), 6, False)
+    if b"nan" in text:  # a sensor left out (missing or stale): no residual
+        text = text.replace(b"-nan", b"").replace(b"nan", b"")
+    reals = text.split(b"\n")
+    distrusted = np.asarray(health.distrusted)
+    lists = [b""] * frames
+    for k in np.flatnonzero(distrusted.any(axis=1)):
+        lists[k] = platform_list(distrusted[k]).encode()
+    return [ints[k] + b"," + reals[k] + b"," + lists[k] for k in range(frames)]
+
+
 # ---- the status column of a live run's recording ----
 
 STATUS_COLUMN = "status"
@@ -338,17 +377,26 @@ def format_csv_rows(values: np.ndarray, trim_first_column: bool = False, decimal
 
 
 class ShapeWriter:
-    """Writes SHAPE.csv rows to a binary file: the header on construction, then ``write`` batches."""
+    """Writes SHAPE.csv rows to a binary file: the header on construction, then ``write`` batches.
+    With ``chain``, the chain estimator's health columns too (``chain_columns``)."""
 
-    def __init__(self, file: IO[bytes], robot: Robot):
+    def __init__(self, file: IO[bytes], robot: Robot, chain: bool = False):
         self.file = file
         self.robot = robot
+        self.chain = chain
         self.rows = 0
-        file.write((",".join(shape_columns(robot)) + "\n").encode())
+        file.write((",".join(shape_columns(robot) + (chain_columns(robot) if chain else [])) + "\n").encode())
 
-    def write(self, t_s: np.ndarray, shape: Shape) -> None:
-        """Append the rows of a batch Shape (from robot.shape on T frames) with their times t_s (T,)."""
+    def write(self, t_s: np.ndarray, shape: Shape, health: Any = None) -> None:
+        """Append the rows of a batch Shape (from robot.shape on T frames) with their times t_s (T,), and
+        for a chain writer the frames' ChainHealth."""
         if shape.modules != self.robot.modules:
             raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
-        self.file.write(format_csv_rows(shape_table(t_s, shape), trim_first_column=True))
+        if self.chain != (health is not None):
+            raise ValueError("a chain writer needs the frames' health, another writer none")
+        table = shape_table(t_s, shape)
+        if health is None:
+            self.file.write(format_csv_rows(table, trim_first_column=True))
+        else:
+            self.file.write(format_csv_rows_with_text(table, chain_cells(health), trim_first_column=True))
         self.rows += len(t_s)
