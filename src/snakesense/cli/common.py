@@ -11,6 +11,8 @@ import sys
 import threading
 from typing import Any, Iterator
 
+from ..estimators import ESTIMATORS
+from ..model import HEADING_MODES
 from ..sources import DEFAULT_MAX_AGE_MS
 
 CONVENTIONS = """\
@@ -88,6 +90,22 @@ def add_frame_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=positive, default=100.0, metavar="HZ", help="frame rate (default 100 Hz)")
     p.add_argument("--max-age-ms", type=positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
                    help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+
+
+def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
+    """--estimator and the chain's --heading (docs/estimators.md) of the commands that estimate shapes."""
+    p.add_argument("--estimator", default="direct", metavar="NAME",
+                   help=f"shape estimator (default direct; available: {', '.join(sorted(ESTIMATORS))}): direct "
+                        "reads each joint from its two sensors, chain fits all joints to all sensors at once "
+                        "(docs/estimators.md)")
+    p.add_argument("--heading", choices=HEADING_MODES, metavar="MODE",
+                   help="chain only: the magnetometer headings it uses: all, base (the base sensor's only) or none "
+                        "(magnetometer-free) (default: the robot file's [estimator] heading, else all)")
+
+
+def estimator_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The estimator's keyword arguments from add_estimator_arguments' options (None: not given)."""
+    return {"heading": args.heading}
 
 
 def describe_error(e: BaseException) -> str:

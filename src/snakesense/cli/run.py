@@ -10,12 +10,11 @@ import time
 import webbrowser
 from typing import Any, Callable, TextIO
 
-from ..estimators import ESTIMATORS
 from ..live import DEFAULT_RATE_HZ, LiveRun, Pipeline, PipelineStats, Result, live
 from ..live.session import DEFAULT_HOST, DEFAULT_PORT
 from ..model import Robot
 from ..sources import DEFAULT_MAX_AGE_MS, Source
-from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, port, positive, stop_on_signals
+from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, add_estimator_arguments, estimator_options, port, positive, stop_on_signals
 
 STATUS_TTY_S = 0.25    # the status line is redrawn this often on a terminal
 STATUS_PLAIN_S = 5.0   # and printed this often otherwise
@@ -196,8 +195,7 @@ def add_live_options(p: argparse.ArgumentParser, *, demo: bool) -> None:
     if not demo:
         p.add_argument("--calibration", metavar="FILE", help="calibration file (snakesense calibrate): the "
                        "sensors' measured mountings; one made for another robot is an error")
-        p.add_argument("--estimator", default="direct", metavar="NAME",
-                       help=f"shape estimator (default direct; available: {', '.join(sorted(ESTIMATORS))})")
+        add_estimator_arguments(p)
     p.add_argument("--record", metavar="DIR", help="write DIR/angles.csv and DIR/shape.csv as the run goes "
                    "(complete after any stop; the files must not exist)")
     p.add_argument("--host", default=DEFAULT_HOST, help=f"address to serve on (default {DEFAULT_HOST}; any other "
@@ -216,6 +214,7 @@ def run(args: argparse.Namespace) -> int:
     if args.calibration is not None:  # before anything is opened
         robot.with_calibration(args.calibration)
     run_live(robot, args.source, rate_hz=args.rate, max_age_ms=args.max_age_ms, estimator=args.estimator,
+             estimator_options=estimator_options(args),
              calibration=args.calibration, record=args.record, host=args.host, port=args.port,
              serve=not args.no_server, open_browser=args.open, seconds=args.seconds, fast=args.fast, quiet=args.quiet)
     return 0

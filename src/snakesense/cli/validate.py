@@ -10,18 +10,21 @@ from pathlib import Path
 from typing import Any
 
 from ..validate.hil import DEFAULT_TOLERANCE_DEG, DEFAULT_TOLERANCE_MM, summary_lines, validate_hil
-from .common import ProgressBar, describe_error, non_negative, non_negative_int, positive
+from .common import (ProgressBar, add_estimator_arguments, describe_error, estimator_options, non_negative,
+                     non_negative_int, positive)
 
 
 HIL_HELP = """\
-Runs snakesense's algorithm (the C core on --input, or the SHAPE.csv of --shape computed
-elsewhere, e.g. on the robot's microcontroller) and the virtual model (Pinocchio on the
+Runs snakesense's algorithm (the C core's --estimator on --input, or the SHAPE.csv of --shape
+computed elsewhere, e.g. on the robot's microcontroller) and the virtual model (Pinocchio on the
 robot's URDF, with its own joint extraction) on the same sensor data, and reports per joint
 the errors of theta_x, theta_y (deg) and per platform P1..Pn and G the errors of x, y, z
 (mm), roll, pitch, yaw (deg, differences wrapped to (-180, 180]) and the rotation angle
 between the two orientations (deg, free of gimbal-lock artefacts; the summary's orientation
 error): mean, MAE, RMSE, max and the variation range of the reference. With --truth (a SHAPE.csv of the true motion) also the estimate
-against ground truth. Rows are matched by t_s (to 1 us).
+against ground truth. Rows are matched by t_s (to 1 us). The virtual model reads each joint from
+its two sensors like --estimator direct: with --estimator chain the HIL difference is the chain's
+correction of the sensor errors (expected, not a fault), and --truth measures its accuracy.
 
 Writes DIR/report.json, DIR/report.html (self-contained) and PNG figures in the style of
 the paper's Figs. 8-11 (docs/validation.md). DIR is replaced as a whole when complete.
@@ -45,6 +48,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     h.add_argument("--calibration", metavar="FILE", help="calibration file (snakesense calibrate) applied on both "
                    "sides: the sensors' measured mountings; one made for another robot is an error")
     h.add_argument("--report", required=True, metavar="DIR", help="report directory (created or replaced)")
+    add_estimator_arguments(h)
     h.add_argument("--tolerance-mm", type=positive, default=DEFAULT_TOLERANCE_MM, metavar="MM",
                    help=f"agreement tolerance for positions (default {DEFAULT_TOLERANCE_MM:g})")
     h.add_argument("--tolerance-deg", type=positive, default=DEFAULT_TOLERANCE_DEG, metavar="DEG",
@@ -63,6 +67,10 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         if getattr(args, option):
             words += [f"--{option}", getattr(args, option)]
     words += ["--report", args.report]
+    if args.estimator != "direct":
+        words += ["--estimator", args.estimator]
+    if args.heading is not None:
+        words += ["--heading", args.heading]
     if args.tolerance_mm != DEFAULT_TOLERANCE_MM:
         words += ["--tolerance-mm", f"{args.tolerance_mm:g}"]
     if args.tolerance_deg != DEFAULT_TOLERANCE_DEG:
@@ -77,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
                          delay=0.5) as bar:
             result = validate_hil(args.robot, args.input, args.report, truth_path=args.truth, shape_path=args.shape,
                                   threads=args.threads, tolerance_mm=args.tolerance_mm, tolerance_deg=args.tolerance_deg,
-                                  progress=bar, command=_command_line(args), calibration_path=args.calibration)
+                                  progress=bar, command=_command_line(args), calibration_path=args.calibration,
+                                  estimator=args.estimator, options=estimator_options(args))
     except (ValueError, OSError) as e:  # ValidationError, CsvError, RobotFileError
         print(f"snakesense: error: {describe_error(e)}", file=sys.stderr)
         return 2

@@ -4,11 +4,15 @@ The paper runs its shape-sensing algorithm (on a Discovery board) and a virtual 
 on dSPACE) on the same sensor data and compares joint angles, platform positions and
 orientations (Figs. 8-11, MAE). Here:
 
-- the **algorithm** is snakesense's C core (``robot.shape`` on ANGLES.csv), or, with
-  ``--shape``, a SHAPE.csv computed elsewhere (e.g. on the robot's microcontroller);
+- the **algorithm** is snakesense's C core (an estimator, ``--estimator``: ``direct`` by default,
+  or ``chain``, on ANGLES.csv), or, with ``--shape``, a SHAPE.csv computed elsewhere (e.g. on the
+  robot's microcontroller);
 - the **virtual model** is ``snakesense.sim.virtual.VirtualRobot``: Pinocchio on the robot's
   URDF, with its own reading of the sensors (a numerical nearest-U-joint projection), its own
-  forward kinematics and Euler angles; none of snakesense's kinematics code;
+  forward kinematics and Euler angles; none of snakesense's kinematics code. It reads each joint
+  from its two sensors as ``direct`` does, so with ``--estimator chain`` the HIL comparison
+  measures how far the chain's fit moves from that reading (its correction of the sensors'
+  errors), and only ``--truth`` measures accuracy;
 - with ``--truth`` (a SHAPE.csv of the true motion, e.g. from ``snakesense simulate``) the
   algorithm's estimate is also compared with ground truth.
 
@@ -33,6 +37,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .._version import __version__
+from ..estimators import make_estimator
 from ..io.csv import read_angles, shape_columns
 from ..model import Robot
 from ..model.rotations import matrix_from_euler_deg, rotation_angle_deg, wrap_deg
@@ -43,6 +48,14 @@ DEFAULT_TOLERANCE_MM = 1e-6   # --check: algorithm vs virtual model, positions
 DEFAULT_TOLERANCE_DEG = 1e-6  # --check: joint angles and orientations (the paper: < 1e-6 deg)
 CHUNK_FRAMES = 2000           # frames per call of the virtual model (progress bar steps)
 _TIME_TICKS_PER_S = 1_000_000  # t_s matching resolution: 1 us
+
+
+_ALGORITHMS = {
+    "direct": "snakesense C core, estimator direct: each joint from its two sensors (robot.shape) on the input angles",
+    "chain": "snakesense C core, estimator chain: all joints fitted to all sensors at once, frames in order; the "
+             "virtual model reads each joint from its two sensors, so the HIL difference is the chain's correction "
+             "of the sensors' errors, not an implementation error (accuracy: --truth)",
+}
 
 
 class ValidationError(ValueError):
@@ -177,10 +190,12 @@ def match_frames(named_times: Sequence[tuple[str, np.ndarray]]) -> list[np.ndarr
 
 # ---- the two computations ----
 
-def run_algorithm(robot: Robot, angles: np.ndarray, kind: str, threads: int = 0) -> Series:
-    """snakesense's C core on the sensor inputs."""
-    compute = robot.shape if kind == "euler" else robot.shape_from_quaternion
-    shape = compute(np.ascontiguousarray(angles), threads=threads)
+def run_algorithm(robot: Robot, angles: np.ndarray, kind: str, threads: int = 0, estimator: str = "direct",
+                  options: dict[str, Any] | None = None) -> Series:
+    """snakesense's C core on the sensor inputs: the estimator (ESTIMATORS, with ``options``) over the
+    frames in order."""
+    est = make_estimator(estimator, robot, **(options or {}))
+    shape, _ = est.estimate_batch(np.ascontiguousarray(angles), kind, threads=threads)
     return Series("snakesense", shape.joint_deg.copy(), shape.xyz_mm.copy(), shape.rpy_deg.copy(),
                   shape.p0_from_body.copy())
 
@@ -350,11 +365,12 @@ def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: 
                  shape_path: str | None = None, threads: int = 0, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
                  tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
                  progress: Callable[[str, int, int | None], None] | None = None,
-                 command: Sequence[str] | None = None, calibration_path: str | None = None) -> dict:
+                 command: Sequence[str] | None = None, calibration_path: str | None = None,
+                 estimator: str = "direct", options: dict[str, Any] | None = None) -> dict:
     """Run the HIL validation and write the report into ``report_dir``; returns the report's dict.
 
     calibration_path: a calibration file whose mountings both sides use (robot.with_calibration).
-
+    estimator, options: the algorithm's estimator and its keyword arguments (not with ``shape_path``).
     progress(stage, done, total) follows the stages "reading" (rows), "virtual model" (frames)
     and "figures".
     """
@@ -363,8 +379,12 @@ def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: 
     robot = Robot.from_toml(robot_path)
     if calibration_path is not None:
         robot = robot.with_calibration(calibration_path)
+    if shape_path is not None and (estimator != "direct" or any(v is not None for v in (options or {}).values())):
+        raise ValidationError("--estimator and its options choose how snakesense computes the shape; with --shape "
+                              "it comes from the file")
+    make_estimator(estimator, robot, **(options or {}))  # a bad name or option before any work
     return _validate(robot, robot_path, input_path, target, truth_path, shape_path, threads, tolerance_mm,
-                     tolerance_deg, command, Steps(progress))
+                     tolerance_deg, command, Steps(progress), estimator, options or {})
 
 
 class Steps:
@@ -391,7 +411,8 @@ class Steps:
 
 def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, truth_path: str | None,
               shape_path: str | None, threads: int, tolerance_mm: float, tolerance_deg: float,
-              command: Sequence[str] | None, steps: Steps) -> dict:
+              command: Sequence[str] | None, steps: Steps, estimator: str = "direct",
+              options: dict[str, Any] | None = None) -> dict:
     t_in, angles, kind = read_angles_all(input_path, robot, steps)
     files = [(input_path, t_in)]
     shape_t = truth_t = None
@@ -406,7 +427,7 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
     if shape_path is not None:
         subject = shape_series.take(rows[1])
     else:
-        subject = run_algorithm(robot, angles, kind, threads)
+        subject = run_algorithm(robot, angles, kind, threads, estimator, options)
     virtual, virtual_about = run_virtual(robot, angles, kind, steps)
 
     hil = compare(subject, virtual, t_s, robot.modules)
@@ -432,8 +453,9 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
         "inputs": {"angles": str(input_path), "angles_kind": kind, "shape": shape_path, "truth": truth_path},
         "frames": {"rows": counts, "t_first_s": float(t_s[0]), "t_last_s": float(t_s[-1])},
         "algorithm": {"source": "shape_csv" if shape_path else "snakesense_core",
+                      "estimator": None if shape_path else estimator,
                       "description": f"SHAPE.csv {shape_path} computed elsewhere" if shape_path else
-                      "snakesense C core: robot.shape on the input angles"},
+                      _ALGORITHMS.get(estimator, f"snakesense C core, estimator {estimator}")},
         "virtual_model": virtual_about,
         "hil": hil,
         "accuracy": accuracy,
