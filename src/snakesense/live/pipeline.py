@@ -59,6 +59,8 @@ class Result:
     calibration  while a live calibration collects frames, its progress (state, done_s, total_s)
     run_s        seconds since the run started, on the source's clock (the frame's t_s less the
                  source's time when the pipeline started; for a fast replay, its first frame's)
+    health       the estimator's health figures of this frame (the chain's ChainHealth, reused by
+                 the next cycle like the shape), or None (direct)
     """
 
     frame: Frame
@@ -68,6 +70,7 @@ class Result:
     recording: bool = False
     calibration: dict | None = None
     run_s: float = math.nan
+    health: Any = None
 
 
 class Window:
@@ -161,6 +164,8 @@ class Output(Protocol):
 class Pipeline:
     """Runs the stages at ``rate_hz`` until stopped (see the module docstring).
 
+    estimator, estimator_options: the estimator's name (snakesense.estimators.ESTIMATORS) and keyword
+    arguments (the chain's; None values left out).
     outputs: objects with ``on_result(Result)`` and ``close()``, called in order every cycle.
     record_root: where ``record on`` commands without a directory create recordings.
     calibration: a calibration file (or Calibration) applied to the robot's sensor mountings.
@@ -177,7 +182,7 @@ class Pipeline:
     def __init__(self, robot: Robot, source: Source, *, rate_hz: float = DEFAULT_RATE_HZ,
                  max_age_ms: float = DEFAULT_MAX_AGE_MS, estimator: str = "direct",
                  calibration: str | Path | None = None, outputs: Iterable[Any] = (),
-                 record_root: str | Path = ".") -> None:
+                 record_root: str | Path = ".", estimator_options: dict[str, Any] | None = None) -> None:
         self.robot = robot
         self.source = source
         self.assembler = FrameAssembler(robot, rate_hz, max_age_ms)
@@ -186,7 +191,8 @@ class Pipeline:
             robot = self.robot = robot.with_calibration(calibration)
         self.calibration: Calibration | str | Path | None = calibration
         self.estimator_name = estimator
-        self.estimator = make_estimator(estimator, robot)
+        self.estimator_options = dict(estimator_options or {})
+        self.estimator = make_estimator(estimator, robot, **self.estimator_options)
         self.calibrating: tuple[LiveCalibration, Future] | None = None
         self.outputs = list(outputs)
         self.recorder: Recorder | None = None
@@ -203,7 +209,8 @@ class Pipeline:
     def start_recording(self, directory: str | Path | None = None) -> Recorder:
         if self.recorder is not None:
             raise RuntimeError(f"already recording to {self.recorder.directory}")
-        self.recorder = Recorder(self.robot, directory if directory is not None else new_recording_dir(self.record_root))
+        self.recorder = Recorder(self.robot, directory if directory is not None else new_recording_dir(self.record_root),
+                                 chain=self.estimator.health is not None)
         return self.recorder
 
     def stop_recording(self) -> Recorder | None:
@@ -295,7 +302,7 @@ class Pipeline:
     def set_robot(self, robot: Robot) -> None:
         """Use ``robot`` (e.g. newly calibrated mountings) from the next frame on, and tell the outputs."""
         self.robot = robot
-        self.estimator = make_estimator(self.estimator_name, robot)
+        self.estimator = make_estimator(self.estimator_name, robot, **self.estimator_options)
         for output in self.outputs:
             if hasattr(output, "set_robot"):
                 output.set_robot(robot)
@@ -341,7 +348,8 @@ class Pipeline:
                     run_t0 = frame.t_s
                 calibrating = self.calibrating
                 result = Result(frame, shape, latency_ms, ready, self.recorder is not None,
-                                None if calibrating is None else calibrating[0].progress, frame.t_s - run_t0)
+                                None if calibrating is None else calibrating[0].progress, frame.t_s - run_t0,
+                                self.estimator.health)
                 self.last = result
                 for output in outputs:
                     output.on_result(result)

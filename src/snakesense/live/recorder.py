@@ -1,5 +1,6 @@
 """The run's recording: DIR/angles.csv and DIR/shape.csv written as the pipeline goes (docs/formats.md),
-each with a last ``status`` column: ``ok`` or ``degraded:P3+P7`` (the platforms whose sensors were stale)."""
+each with a last ``status`` column: ``ok`` or ``degraded:P3+P7`` (the platforms whose sensors were stale);
+with the chain estimator shape.csv has its health columns before ``status``."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..io.csv import STATUS_COLUMN, angles_header, format_csv_rows_with_text, frame_status, shape_columns
+from ..io.csv import (STATUS_COLUMN, angles_header, chain_cells, chain_columns, format_csv_rows_with_text, frame_status,
+                      shape_columns)
+from ..estimators import ChainHealth
 from ..model import Robot
 
 if TYPE_CHECKING:  # annotations only: the pipeline imports this module
@@ -28,10 +31,12 @@ class Recorder:
     fsyncs. Frames with a missing sensor (never heard: no angles) are not recorded, stale
     sensors are (their last angles, like ``snakesense convert``), and the row's ``status``
     names them (``io.csv.frame_status``). shape.csv has SHAPE.csv's columns (with the twist
-    of every joint). The files must not exist yet (FileExistsError).
+    of every joint, and with ``chain`` the chain estimator's health columns: each Result's health).
+    The files must not exist yet (FileExistsError).
     """
 
-    def __init__(self, robot: Robot, directory: str | Path, flush_s: float = RECORD_FLUSH_S, rows: int = 256):
+    def __init__(self, robot: Robot, directory: str | Path, flush_s: float = RECORD_FLUSH_S, rows: int = 256,
+                 chain: bool = False):
         self.robot = robot
         self.directory = Path(directory)
         self.flush_s = flush_s
@@ -43,6 +48,7 @@ class Recorder:
         self._poses = self._shape[:, 1 + 2 * n:1 + 2 * n + 6 * b].reshape(rows, b, 6)
         self._twist = self._shape[:, 1 + 2 * n + 6 * b:]
         self._status: list[bytes] = [b""] * rows
+        self._health = ChainHealth(robot.modules, rows) if chain else None  # the buffered rows' health
         self._status_text: dict[tuple[str, ...], bytes] = {}  # sensor states -> status cell
         self._k = 0
         self._last_flush = time.monotonic()
@@ -53,7 +59,8 @@ class Recorder:
                 raise FileExistsError(17, "a recording is already there (choose another directory)", str(p))
         self._files: list[Any] = []
         try:
-            for p, header in zip(paths, (angles_header(robot), shape_columns(robot))):
+            shape_header = shape_columns(robot) + (chain_columns(robot) if chain else [])
+            for p, header in zip(paths, (angles_header(robot), shape_header)):
                 header = header + [STATUS_COLUMN]
                 f = open(p, "xb", buffering=0)
                 self._files.append(f)
@@ -78,6 +85,9 @@ class Recorder:
         self._poses[k, :, :3] = shape.xyz_mm
         self._poses[k, :, 3:] = shape.rpy_deg
         self._twist[k] = shape.twist_deg
+        if self._health is not None:
+            for name in ChainHealth.FIELDS:
+                getattr(self._health, name)[k] = getattr(result.health, name)
         status = self._status_text.get(frame.state)
         if status is None:
             status = self._status_text[frame.state] = frame_status(frame.state).encode()
@@ -93,6 +103,9 @@ class Recorder:
         if k and self._files:
             status = self._status[:k]
             _write_all(self._files[0], format_csv_rows_with_text(self._angles[:k], status, trim_first_column=True))
+            if self._health is not None:  # the health cells, then status
+                cells = chain_cells(_Rows(self._health, k))
+                status = [c + b"," + s for c, s in zip(cells, status)]
             _write_all(self._files[1], format_csv_rows_with_text(self._shape[:k], status, trim_first_column=True))
         self._k = 0
         self._last_flush = time.monotonic()
@@ -111,6 +124,14 @@ class Recorder:
         for f in self._files:
             f.close()
         self._files = []
+
+
+class _Rows:
+    """The first k frames of a batch ChainHealth (views)."""
+
+    def __init__(self, health: ChainHealth, k: int):
+        for name in ChainHealth.FIELDS:
+            setattr(self, name, getattr(health, name)[:k])
 
 
 def _write_all(f: Any, data: bytes) -> None:

@@ -66,26 +66,35 @@ def robot_description(robot: Robot, rate_hz: float, max_age_ms: float) -> dict:
 
 def frame_message(result: Result, paused: bool = False) -> dict:
     """The /api/frame document (and WebSocket message) of one Result as a dict: the reference
-    definition of what FrameEncoder writes. NaN stays NaN here (``encode_frame`` writes null)."""
-    frame, shape = result.frame, result.shape
+    definition of what FrameEncoder writes. NaN stays NaN here (``encode_frame`` writes null).
+    With the chain estimator's health (``result.health``) each sensor also has
+    ``heading_residual_deg`` and ``distrusted``, and the frame a ``chain`` object (docs/api.md)."""
+    frame, shape, health = result.frame, result.shape, result.health
     xyz = np.round(shape.xyz_mm, 6).tolist()
     rpy = np.round(shape.rpy_deg, 6).tolist()
     twist = [None] + np.round(shape.twist_deg, 6).tolist()
     age = np.round(frame.age_ms, 6).tolist()
-    return {
+    sensors = [{"platform": i, "age_ms": a, "status": st, "twist_deg": tw}
+               for i, (a, st, tw) in enumerate(zip(age, frame.state, twist))]
+    message = {
         "t_s": round(frame.t_s, 6),
         "run_s": round(result.run_s, 6),
         "seq": frame.seq,
         "joints_deg": np.round(shape.joint_deg, 6).tolist(),
         "platforms": [{"xyz_mm": p, "rpy_deg": r} for p, r in zip(xyz[:-1], rpy[:-1])],
         "g": {"xyz_mm": xyz[-1], "rpy_deg": rpy[-1]},
-        "sensors": [{"platform": i, "age_ms": a, "status": st, "twist_deg": tw}
-                    for i, (a, st, tw) in enumerate(zip(age, frame.state, twist))],
-        "latency_ms": round(result.latency_ms, 6),
-        "degraded": frame.degraded,
-        "paused": paused,
-        "recording": result.recording,
+        "sensors": sensors,
     }
+    if health is not None:
+        for sensor, residual, distrusted in zip(sensors, np.round(health.heading_residual_deg, 6).tolist(),
+                                                health.distrusted.tolist()):
+            sensor.update(heading_residual_deg=residual, distrusted=distrusted)
+        message["chain"] = {"iterations": int(health.iterations), "converged": bool(health.converged),
+                            "cost": round(float(health.cost), 6), "at_limit": int(health.at_limit_count),
+                            "unobservable": (np.flatnonzero(health.unobservable) + 1).tolist()}
+    message.update(latency_ms=round(result.latency_ms, 6), degraded=frame.degraded, paused=paused,
+                   recording=result.recording)
+    return message
 
 
 def encode_frame(message: dict) -> bytes:
@@ -99,34 +108,48 @@ def encode_frame(message: dict) -> bytes:
 class FrameEncoder:
     """The JSON bytes of frame messages (the document of ``frame_message``), fast: the numbers
     of a frame are formatted in one call of the core's formatter (6 decimals, correctly
-    rounded) into a template made once for the robot's size. About ten times faster than
-    json.dumps of the dict, which matters at 100 Hz in the pipeline's thread.
+    rounded) into a template made once for the robot's size (and once more for frames with the
+    chain estimator's health). About ten times faster than json.dumps of the dict, which matters
+    at 100 Hz in the pipeline's thread.
     """
 
     _STATUS = {"ok": b'"ok"', "stale": b'"stale"', "missing": b'"missing"'}
+    _BOOL = (b"false", b"true")
 
     def __init__(self, modules: int):
         n, b = modules, modules + 1
         self.modules = n
-        # the numbers in template order: t_s, run_s, joints, poses of P1..Pn and G, then ages, twists, latency
-        self._values = np.empty((1, 2 + 2 * n + 6 * b + b + n + 1))
+        # the numbers in template order: t_s, run_s, joints, poses of P1..Pn and G, then ages, twists, the
+        # chain's heading residuals and cost (used with its health only), latency
+        self._values = np.empty((1, 2 + 2 * n + 6 * b + b + n + b + 1 + 1))
         self._joints = self._values[0, 2:2 + 2 * n]
         poses = self._values[0, 2 + 2 * n:2 + 2 * n + 6 * b].reshape(b, 6)
         self._xyz, self._rpy = poses[:, :3], poses[:, 3:]
         start = 2 + 2 * n + 6 * b
         self._age = self._values[0, start:start + b]
         self._twist = self._values[0, start + b:start + b + n]
+        self._residual = self._values[0, start + b + n:start + 2 * b + n]
         self._numbers_before_sensors = start
+        self._residual[:] = np.nan  # formatted but not written without the chain's health
+        self._values[0, -2] = np.nan
+        self._templates = {False: self._make_template(False), True: self._make_template(True)}
+
+    def _make_template(self, chain: bool) -> bytes:
+        n, b = self.modules, self.modules + 1
         pose = '{"xyz_mm":[%b,%b,%b],"rpy_deg":[%b,%b,%b]}'
-        sensors = ['{"platform":0,"age_ms":%b,"status":%b,"twist_deg":null}'] + [
-            f'{{"platform":{i},"age_ms":%b,"status":%b,"twist_deg":%b}}' for i in range(1, b)]
-        self._template = ('{"t_s":%b,"run_s":%b,"seq":%d,"joints_deg":[' + ",".join(["[%b,%b]"] * n) + '],"platforms":['
-                          + ",".join([pose] * n) + '],"g":' + pose + ',"sensors":[' + ",".join(sensors)
-                          + '],"latency_ms":%b,"degraded":%b,"paused":%b,"recording":%b}').encode()
+        extra = ',"heading_residual_deg":%b,"distrusted":%b' if chain else ""
+        sensors = ['{"platform":0,"age_ms":%b,"status":%b,"twist_deg":null' + extra + '}'] + [
+            f'{{"platform":{i},"age_ms":%b,"status":%b,"twist_deg":%b{extra}}}' for i in range(1, b)]
+        summary = (',"chain":{"iterations":%d,"converged":%b,"cost":%b,"at_limit":%d,"unobservable":[%b]}'
+                   if chain else "")
+        return ('{"t_s":%b,"run_s":%b,"seq":%d,"joints_deg":[' + ",".join(["[%b,%b]"] * n) + '],"platforms":['
+                + ",".join([pose] * n) + '],"g":' + pose + ',"sensors":[' + ",".join(sensors) + "]" + summary
+                + ',"latency_ms":%b,"degraded":%b,"paused":%b,"recording":%b}').encode()
 
     def encode(self, result: Result) -> bytes:
         """The frame message of ``result`` (``"paused": false``) as JSON bytes."""
-        frame, shape = result.frame, result.shape
+        frame, shape, health = result.frame, result.shape, result.health
+        chain = health is not None
         v = self._values
         v[0, 0] = frame.t_s
         v[0, 1] = result.run_s
@@ -135,22 +158,34 @@ class FrameEncoder:
         self._rpy[:] = shape.rpy_deg
         self._age[:] = frame.age_ms
         self._twist[:] = shape.twist_deg
+        if chain:
+            self._residual[:] = health.heading_residual_deg
+            v[0, -2] = health.cost
         v[0, -1] = result.latency_ms
         line = _core.format_rows(v, 6, True)[:-1]
         if b"n" in line:  # nan, -nan, inf, -inf: null
             line = line.replace(b"-nan", b"null").replace(b"nan", b"null").replace(b"-inf", b"null") \
                 .replace(b"inf", b"null")
         fields = line.split(b",")
-        k = self._numbers_before_sensors
+        k, n = self._numbers_before_sensors, self.modules
         args: list[Any] = [fields[0], fields[1], frame.seq, *fields[2:k]]
-        ages, twists = fields[k:k + self.modules + 1], fields[k + self.modules + 1:-1]
-        status = self._STATUS
-        args += (ages[0], status[frame.state[0]])
-        for i in range(1, self.modules + 1):
-            args += (ages[i], status[frame.state[i]], twists[i - 1])
-        args += (fields[-1], b"true" if frame.degraded else b"false", b"false",
-                 b"true" if result.recording else b"false")
-        return self._template % tuple(args)
+        ages, twists = fields[k:k + n + 1], fields[k + n + 1:k + 2 * n + 1]
+        status, yes = self._STATUS, self._BOOL
+        if chain:
+            residuals = fields[k + 2 * n + 1:k + 3 * n + 2]
+            distrusted = health.distrusted.tolist()
+            args += (ages[0], status[frame.state[0]], residuals[0], yes[distrusted[0]])
+            for i in range(1, n + 1):
+                args += (ages[i], status[frame.state[i]], twists[i - 1], residuals[i], yes[distrusted[i]])
+            unobservable = ",".join(str(j + 1) for j in np.flatnonzero(health.unobservable)).encode()
+            args += (int(health.iterations), yes[bool(health.converged)], fields[-2], int(health.at_limit_count),
+                     unobservable)
+        else:
+            args += (ages[0], status[frame.state[0]])
+            for i in range(1, n + 1):
+                args += (ages[i], status[frame.state[i]], twists[i - 1])
+        args += (fields[-1], yes[frame.degraded], b"false", yes[result.recording])
+        return self._templates[chain] % tuple(args)
 
 
 def paused_copy(data: bytes) -> bytes:

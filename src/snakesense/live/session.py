@@ -41,7 +41,8 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
          record: str | None = None, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, serve: bool = True,
          seconds: float | None = None, fast: bool = False, stop: threading.Event | None = None,
          on_started: Callable[[Pipeline, Any], None] | None = None,
-         on_source_ended: Callable[[Pipeline, Any], None] | None = None) -> LiveRun:
+         on_source_ended: Callable[[Pipeline, Any], None] | None = None,
+         estimator_options: dict[str, Any] | None = None) -> LiveRun:
     """Run the pipeline on ``source`` (a URI or an open Source, closed at the end) until ``stop``
     is set (the command line sets it on SIGINT/SIGTERM), ``seconds`` or, without a server, the
     end of the source.
@@ -51,11 +52,12 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
     called once everything is set up, before the first cycle (the command line prints its
     banner there; benchmarks and tests look inside). ``calibration``: a calibration file (or
     Calibration) applied to the robot's sensor mountings; one made for another robot is an error.
+    estimator_options: the estimator's keyword arguments (the chain's heading, ...).
     """
     stop = stop if stop is not None else threading.Event()
     if calibration is not None:  # before anything is opened: a file for another robot is an error
         robot = robot.with_calibration(calibration)
-    make_estimator(estimator, robot)
+    make_estimator(estimator, robot, **(estimator_options or {}))
     if record is not None:
         for name in ("angles.csv", "shape.csv"):
             if (Path(record) / name).exists():
@@ -69,7 +71,7 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
     try:
         record_root = Path(record).parent if record is not None else Path(".")
         pipeline = Pipeline(robot, src, rate_hz=rate_hz, max_age_ms=max_age_ms, estimator=estimator,
-                            record_root=record_root)
+                            record_root=record_root, estimator_options=estimator_options)
         if serve:
             from .server import Server  # aiohttp: only when serving
 
