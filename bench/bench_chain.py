@@ -5,15 +5,19 @@ on the simulated WT901 network, and its speed in C and from Python.
     .venv/bin/python bench/bench_chain.py --no-qmt    # without qmt (the slowest part)
     .venv/bin/python bench/bench_chain.py --quick     # fewer timing repeats
 
-Scenarios (fixed seeds): n = 10, d1 = d2 = 25 mm, tool 40 mm along z, snakesense.sim's
-"random" motion with the joint limit at 48 deg (peaks drawn up to 85 % of it; 34.7 deg reached with
-this seed), 20 s, sensors sampled at 100 Hz all at the same instants (phase 0, no jitter, no
-latency: the comparison is of orientation errors, not of timing), WT901 errors: tilt 0.05 deg,
-heading 0.3 deg, a per-sensor heading bias drawn in +-1 deg, quantisation to the WT901's words.
+Scenarios (fixed seeds; snakesense.sim.scenarios): n = 10, d1 = d2 = 25 mm, tool 40 mm along z,
+snakesense.sim's "random" motion with the joint limit at 48 deg (peaks drawn up to 85 % of it;
+34.7 deg reached with this seed), 20 s, sensors sampled at 100 Hz all at the same instants (phase 0,
+no jitter, no latency: the comparison is of orientation errors, not of timing), WT901 errors: tilt
+0.05 deg, heading 0.3 deg, a per-sensor heading bias drawn in +-1 deg, quantisation to the WT901's words.
   (a) noise only, base (1.5, -2, 35) deg;  (b) (a) plus magnetic disturbances on three sensors;
-  (c) the base pitched 70 deg;  (d) noise-free;  (e) (a) through the magnetometer-free modes.
-G's error is against the virtual robot (Pinocchio) at the sample instants. Results:
-bench/results/chain.md and chain.json (git-ignored).
+  (c) the base pitched 70 deg;  (d) noise-free;  (e) (a) through the magnetometer-free modes;
+  (f) (a) with the WT901's own timing (random phases, jitter, latency: the frames the assembler
+      builds), with and without the chain's motion allowance (skew_frames);
+  (g) as (f) on the shipped defaults: the robot file's joint limit (90 deg: the motion reaches
+      55 deg, fast) and the WT901 profile (heading noise 1 deg, no bias): the demo's setting.
+G's error is against the virtual robot (Pinocchio) at the sample instants (f: at the frames'
+ticks). Results: bench/results/chain.md and chain.json (git-ignored).
 """
 
 from __future__ import annotations
@@ -31,57 +35,46 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import BUILD, C_FLAGS, REPO, machine_info, recording, write_results  # noqa: E402
 
-from snakesense import Robot, Tool, _core  # noqa: E402
-from snakesense.sim.motion import make_motion  # noqa: E402
-from snakesense.sim.sensors import Disturbance, SensorNetwork, SensorProfile  # noqa: E402
-from snakesense.sim.virtual import (VirtualRobot, quaternion_from_rotation, rotation_from_quaternion,
-                                    rotation_from_rpy_deg)  # noqa: E402
+from snakesense import FrameAssembler, Robot, Sample, _core  # noqa: E402
+from snakesense.estimators import ChainEstimator, DirectEstimator  # noqa: E402
+from snakesense.sim.scenarios import (DISTURBANCES, SEED, UPRIGHT_BASE, WALL_BASE, simulate_study,  # noqa: E402
+                                      study_profile, study_robot)
+from snakesense.sim.sensors import SensorProfile  # noqa: E402
+from snakesense.sim.virtual import (VirtualRobot, quaternion_from_rotation, rotation_from_quaternion,  # noqa: E402
+                                    rotation_from_rpy_deg)
 
-SEED = 11
-SECONDS = 20.0
 RATE_HZ = 100.0
-JOINT_LIMIT_DEG = 48.0
-UPRIGHT_BASE = (1.5, -2.0, 35.0)
-WALL_BASE = (1.5, 70.0, 35.0)
-# Three sensors, heading errors peaking at 15, 20 and 25 deg for several seconds (0.5 s ramps).
-DISTURBANCES = (Disturbance((3,), 3.0, 5.0, 15.0, 0.5), Disturbance((6,), 7.0, 5.0, 20.0, 0.5),
-                Disturbance((9,), 12.5, 6.0, 25.0, 0.5))
 FLAG_CHECK_DEG = 6.0  # disturbances at least this large (twice the 3 deg robust threshold) must be flagged
 TIMING_MODULES = (10, 20, 50)
-
-
-def bench_robot(n: int = 10) -> Robot:
-    return Robot(modules=n, d1_mm=25.0, d2_mm=25.0, joint_order="yx", tool=Tool((0.0, 0.0, 40.0)),
-                 joint_limit_deg=JOINT_LIMIT_DEG, name=f"chain-n{n}")
-
-
-def wt901(base_rpy_deg, disturbances=()) -> SensorProfile:
-    return SensorProfile().with_changes(
-        tilt_noise_deg=0.05, heading_noise_deg=0.3, heading_bias_max_deg=1.0, base_rpy_deg=tuple(base_rpy_deg),
-        phase_offset_ms=(), sample_jitter_ms=0.0, latency_ms=0.0, latency_jitter_ms=0.0,
-        disturbances=tuple(disturbances), source="bench_chain")
+bench_robot = study_robot
 
 
 def simulate(robot: Robot, profile: SensorProfile, virtual: VirtualRobot) -> dict:
-    t_s, joint_deg = make_motion(robot, "random", seconds=SECONDS, rate_hz=1000.0, seed=SEED)
-    rec = SensorNetwork(robot, profile, seed=SEED).simulate(t_s, joint_deg)
-    t_sample = rec.sample_t_s[:, 0]
-    truth_joint = np.stack([np.interp(t_sample, t_s, joint_deg[:, j, a]) for j in range(robot.modules)
-                            for a in range(2)], axis=-1).reshape(len(t_sample), robot.modules, 2)
-    truth_g = virtual.forward(truth_joint)["xyz_mm"][:, -1, :]
-    return {"t_s": t_sample, "euler_deg": np.ascontiguousarray(rec.euler_deg), "truth_joint": truth_joint,
-            "truth_g": truth_g, "disturbance_deg": rec.disturbance_deg, "peak_joint_deg": float(np.abs(joint_deg).max()),
+    run = simulate_study(robot, profile)
+    rec = run.recording
+    truth_g = virtual.forward(run.truth_joint_deg)["xyz_mm"][:, -1, :]
+    return {"t_s": run.t_s, "euler_deg": run.euler_deg, "truth_joint": run.truth_joint_deg,
+            "truth_g": truth_g, "disturbance_deg": rec.disturbance_deg,
+            "peak_joint_deg": float(np.abs(run.truth_joint_deg).max()),
             "true_world_from_sensor": rec.true_world_from_sensor}
 
 
+def simulate_frames(robot: Robot, virtual: VirtualRobot, profile: SensorProfile) -> dict:
+    """(f), (g): an unsynchronised network, framed at 100 Hz as the assembler builds frames, truth at the ticks."""
+    run = simulate_study(robot, profile)
+    t_frames, euler = run.recording.to_angles_table(RATE_HZ)
+    n = robot.modules
+    truth = np.stack([np.interp(t_frames, run.t_s, run.truth_joint_deg[:, j, a]) for j in range(n) for a in range(2)],
+                     axis=-1).reshape(len(t_frames), n, 2)
+    return {"euler_deg": np.ascontiguousarray(euler), "truth_g": virtual.forward(truth)["xyz_mm"][:, -1, :],
+            "peak_joint_deg": float(np.abs(truth).max())}
+
+
 def chain(robot: Robot, euler_deg: np.ndarray, **settings) -> tuple[np.ndarray, object, float]:
-    est = _core.ChainEstimator(robot._kin, tilt_accuracy_deg=0.05, heading_accuracy_deg=1.0,
-                               joint_limit_deg=robot.joint_limit_deg, **settings)
-    out = robot.empty_shape(len(euler_deg))
-    health = _core.ChainHealthBuffer(robot.modules, len(euler_deg))
+    est = ChainEstimator(robot, tilt_accuracy_deg=0.05, heading_accuracy_deg=1.0, **settings)
     start = time.perf_counter()
-    est.estimate(euler_deg, out._storage, health)
-    return out.g_xyz_mm.copy(), health, time.perf_counter() - start
+    shape, health = est.estimate_batch(euler_deg, threads=1)
+    return shape.g_xyz_mm.copy(), health, time.perf_counter() - start
 
 
 def direct(robot: Robot, euler_deg: np.ndarray) -> np.ndarray:
@@ -144,9 +137,9 @@ def accuracy(use_qmt: bool) -> dict:
     robot, virtual = bench_robot(), None
     virtual = VirtualRobot(robot)
     scenarios = {
-        "a": ("noise only", wt901(UPRIGHT_BASE)),
-        "b": ("+ disturbance on sensors 3, 6, 9", wt901(UPRIGHT_BASE, DISTURBANCES)),
-        "c": ("base pitched 70 deg", wt901(WALL_BASE)),
+        "a": ("noise only", study_profile(UPRIGHT_BASE)),
+        "b": ("+ disturbance on sensors 3, 6, 9", study_profile(UPRIGHT_BASE, DISTURBANCES)),
+        "c": ("base pitched 70 deg", study_profile(WALL_BASE)),
         "d": ("noise-free", SensorProfile.ideal(base_rpy_deg=UPRIGHT_BASE)),
     }
     results = {}
@@ -186,6 +179,37 @@ def accuracy(use_qmt: bool) -> dict:
         results[key] = row
         print(f"bench_chain: ({key}) {title}: direct {np.round(row['direct_mae_mm'], 4)} chain "
               f"{np.round(row['chain_mae_mm'], 4)} mm", flush=True)
+    default_robot = Robot(modules=10, d1_mm=25.0, d2_mm=25.0, tool=robot.tool, name="chain-n10-defaults")
+    for key, title, r, profile in (
+            ("f", "(a) with the WT901's timing (random phases)", robot,
+             study_profile(UPRIGHT_BASE, unsynchronised=True)),
+            ("g", "the defaults: joint limit 90 deg, WT901 profile", default_robot, SensorProfile())):
+        results.update(framed(r, VirtualRobot(r) if r is not robot else virtual, profile, key, title))
+    return results
+
+
+def framed(robot: Robot, virtual: VirtualRobot, profile: SensorProfile, key: str, title: str) -> dict:
+    """(f), (g): direct and chain with and without the motion allowance on assembled frames."""
+    results = {}
+    sim = simulate_frames(robot, virtual, profile)
+    truth = sim["truth_g"]
+    g_direct = direct(robot, sim["euler_deg"])
+    for name, skew in ((key, None), (key + "_0", 0.0)):
+        g_chain, health, _ = chain(robot, sim["euler_deg"], skew_frames=skew)
+        allowance = "no motion allowance (skew_frames 0)" if skew == 0.0 else "skew_frames 1/sqrt(12)"
+        r = results[name] = {
+            "title": f"{title}, {allowance}", "frames": len(truth), "direct_mae_mm": mae(g_direct, truth),
+            "chain_mae_mm": mae(g_chain, truth),
+            "direct_max_mm": float(np.linalg.norm(g_direct - truth, axis=1).max()),
+            "chain_max_mm": float(np.linalg.norm(g_chain - truth, axis=1).max()),
+            "chain_iterations_mean": float(np.mean(health.iterations)),
+            "chain_iterations_max": int(np.max(health.iterations)),
+            "chain_unconverged": int((~np.asarray(health.converged)).sum()),
+            "chain_unobservable_frames": int(np.asarray(health.unobservable).any(axis=1).sum()),
+            "peak_joint_deg": sim["peak_joint_deg"]}
+        print(f"bench_chain: ({name}) {r['title']}: direct {np.round(r['direct_mae_mm'], 4)} chain "
+              f"{np.round(r['chain_mae_mm'], 4)} mm; largest G error {r['direct_max_mm']:.2f} and "
+              f"{r['chain_max_mm']:.2f} mm", flush=True)
     return results
 
 
@@ -226,6 +250,18 @@ def noisy_recording(n: int, frames: int) -> np.ndarray:
     return np.ascontiguousarray(e)
 
 
+def assembled_frames(robot: Robot, euler: np.ndarray) -> list:
+    """The frames a FrameAssembler builds when every sensor's sample k arrives just before tick k."""
+    assembler = FrameAssembler(robot, RATE_HZ)
+    frames = []
+    for k, angles in enumerate(euler.tolist()):
+        t = k / RATE_HZ
+        for i, a in enumerate(angles):
+            assembler.add(Sample(t - 0.001, i, "euler", tuple(a), None, 0))
+        frames.append(assembler.frame(t))
+    return frames
+
+
 def build_c() -> Path:
     BUILD.mkdir(parents=True, exist_ok=True)
     exe = BUILD / "bench_chain"
@@ -258,22 +294,32 @@ def speed(repeats: int, frames: int) -> dict:
         cycle = itertools.cycle(frames_list)
         env = {"est": est, "one": one._storage, "health": health, "cycle": cycle, "robot": robot,
                "out": robot.empty_shape()}
-        py_chain, py_direct = [], []
+        # the estimators of the live pipeline, on the assembler's Frames (snakesense.estimators)
+        env["frames"] = itertools.cycle(assembled_frames(robot, e))
+        env["chain"], env["direct"] = ChainEstimator(robot), DirectEstimator(robot)
+        py_chain, py_direct, live_chain, live_direct = [], [], [], []
         for _ in range(repeats):
             est.reset()
+            env["chain"].reset()
             py_chain.append(1e6 * min(timeit.repeat("est.estimate(next(cycle), one, health)", globals=env,
                                                     number=frames, repeat=1)) / frames)
             py_direct.append(1e6 * min(timeit.repeat("robot.shape(next(cycle), out=out)", globals=env,
                                                      number=frames, repeat=1)) / frames)
+            live_chain.append(1e6 * min(timeit.repeat("chain.estimate(next(frames), out)", globals=env,
+                                                      number=frames, repeat=1)) / frames)
+            live_direct.append(1e6 * min(timeit.repeat("direct.estimate(next(frames), out)", globals=env,
+                                                       number=frames, repeat=1)) / frames)
         check = robot.empty_shape(frames)
         est.reset()
         est.estimate(e, check._storage)
         g_c = np.array(c["g_xyz_mm"][0].split(), dtype=float)
         out[n] = {"c_chain_us": min(c_chain), "c_direct_us": min(c_direct), "c_dense_iteration_us": min(c_dense),
                   "iterations_mean": float(c["iterations_mean"][0]), "py_chain_us": min(py_chain),
-                  "py_direct_us": min(py_direct), "c_equals_python_mm": float(np.abs(g_c - check.g_xyz_mm[-1]).max())}
+                  "py_direct_us": min(py_direct), "live_chain_us": min(live_chain), "live_direct_us": min(live_direct),
+                  "c_equals_python_mm": float(np.abs(g_c - check.g_xyz_mm[-1]).max())}
         print(f"bench_chain: n = {n}: C chain {min(c_chain):.2f} us/frame, direct {min(c_direct):.2f}, "
-              f"dense iteration {min(c_dense):.2f}; Python chain {min(py_chain):.2f} us", flush=True)
+              f"dense iteration {min(c_dense):.2f}; Python chain {min(py_chain):.2f} us, ChainEstimator.estimate "
+              f"{min(live_chain):.2f}, DirectEstimator.estimate {min(live_direct):.2f}", flush=True)
     return out
 
 
@@ -287,26 +333,34 @@ def markdown(res: dict, spd: dict, checks: list, use_qmt: bool) -> str:
     lines = ["## Accuracy: G mean absolute error per axis x / y / z, mm (n = 10, 20 s at 100 Hz, seed %d)" % SEED, "",
              "| scenario | direct | chain | chain/direct | qmt joint by joint | chain iterations mean (max) | "
              "unobservable frames |", "|---|---|---|---|---|---|---|"]
-    for key in ("a", "b", "c", "d", "e_none", "e_base"):
+    for key in ("a", "b", "c", "d", "e_none", "e_base", "f", "f_0", "g", "g_0"):
         r = res[key]
         ratio = np.asarray(r["chain_mae_mm"]) / np.maximum(np.asarray(r["direct_mae_mm"]), 1e-300)
         q = fmt(r["qmt_mae_mm"]) if "qmt_mae_mm" in r else "-"
         lines.append(f"| ({key}) {r['title']} | {fmt(r['direct_mae_mm'])} | {fmt(r['chain_mae_mm'])} | "
                      f"{fmt(ratio)} | {q} | {r['chain_iterations_mean']:.2f} ({r['chain_iterations_max']}) | "
                      f"{r['chain_unobservable_frames']} |")
+    lines += [""] + ["(%s): peak joint angle %.1f deg; largest G error (distance) over the frames: direct %.2f mm, "
+                     "chain %.2f mm with the motion allowance, %.2f mm without; frames not converged in 10 "
+                     "iterations %d and %d." % (k, res[k]["peak_joint_deg"], res[k]["direct_max_mm"],
+                                                res[k]["chain_max_mm"], res[k + "_0"]["chain_max_mm"],
+                                                res[k]["chain_unconverged"], res[k + "_0"]["chain_unconverged"])
+                     for k in ("f", "g")]
     b = res["b"]
     lines += ["", f"(b) with the Huber loss instead of Cauchy: chain {fmt(b['huber_mae_mm'])} mm; flags "
               f"{b['huber_flags']}", "", "## Targets", ""]
     lines += [f"- {'PASS' if ok else 'FAIL'} {name}: {detail}" for name, ok, detail in checks]
     lines += ["", "## Time per frame, microseconds (best of repeats)", "",
               "| n | C chain | C direct | C one dense GN solve (O(n^3)) | chain iterations mean | Python chain "
-              "(estimate, one frame) | Python direct (shape, out=) | qmt joint by joint (per frame, all joints) |",
-              "|---|---|---|---|---|---|---|---|"]
+              "(_core estimate, one frame) | Python direct (shape, out=) | ChainEstimator.estimate(frame) | "
+              "DirectEstimator.estimate(frame) | qmt joint by joint (per frame, all joints) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     q_us = res["a"].get("qmt_us_per_frame_joint")
     for n, s in spd.items():
         qcell = f"{q_us * n:.1f} (n = {n}: {q_us:.1f} per joint, measured at n = 10)" if q_us else "-"
         lines.append(f"| {n} | {s['c_chain_us']:.2f} | {s['c_direct_us']:.2f} | {s['c_dense_iteration_us']:.2f} | "
-                     f"{s['iterations_mean']:.2f} | {s['py_chain_us']:.2f} | {s['py_direct_us']:.2f} | {qcell} |")
+                     f"{s['iterations_mean']:.2f} | {s['py_chain_us']:.2f} | {s['py_direct_us']:.2f} | "
+                     f"{s['live_chain_us']:.2f} | {s['live_direct_us']:.2f} | {qcell} |")
     lines += ["", f"Peak joint angle in the motion: {res['a']['peak_joint_deg']:.1f} deg. qmt: "
               f"{'qmt.headingCorrection 0.2.4 (windowTime 8 s, offline)' if use_qmt else 'not run'}."]
     return "\n".join(lines)
