@@ -21,7 +21,9 @@ Scenarios: "csv": an angles CSV at 100 Hz (all 21 sensors in each row: the sampl
 the pipeline's ticks, so the latency is the pipeline's own); "can": a candump log of the
 simulated WT901 network (snakesense.sim: random phase per sensor, 0.1 ms sample jitter,
 1.2 ms latency with 0.2 ms jitter), so the newest sample arrives at any time before a tick
-and the wait for the tick is part of the latency; "csv+record": the csv run with --record.
+and the wait for the tick is part of the latency; "csv+record": the csv run with --record;
+"csv chain", "can chain": those runs with --estimator chain (the chain estimator, its health in
+every frame's JSON), side by side with direct in the same run of this script.
 Targets: arrival -> send p99 <= 2 ms, CPU <= 15 % of one core. Every run is in the table with
 the machine's 1-minute load average at its end (other work on the machine shows in the
 tails), then the median per scenario. Writes bench/results/live.md
@@ -123,7 +125,8 @@ def write_can_log(path: Path, robot, seconds: float) -> None:
 
 # ---- the child: `snakesense run` with a measuring thread ----
 
-def child(robot_file: str, source: str, seconds: float, warmup: float, out_json: str, record: str | None) -> None:
+def child(robot_file: str, source: str, seconds: float, warmup: float, out_json: str, estimator: str,
+          record: str | None) -> None:
     from snakesense import Robot
     from snakesense.live.pipeline import Window
     from snakesense.cli.run import run_live
@@ -159,17 +162,19 @@ def child(robot_file: str, source: str, seconds: float, warmup: float, out_json:
     def on_started(pipeline, server) -> None:
         threading.Thread(target=measure, args=(pipeline, server), daemon=True).start()
 
-    run_live(robot, source, port=0, quiet=True, seconds=warmup + seconds + 60.0, record=record, on_started=on_started)
+    run_live(robot, source, port=0, quiet=True, seconds=warmup + seconds + 60.0, record=record, on_started=on_started,
+             estimator=estimator)
 
 
 # ---- the parent ----
 
 def run_scenario(name: str, robot_file: Path, source: str, seconds: float, warmup: float, tmp: Path,
-                 record: bool = False) -> dict:
-    out_json = tmp / f"{name}.json"
-    cmd = [sys.executable, __file__, "--child", str(robot_file), source, str(seconds), str(warmup), str(out_json)]
+                 record: bool = False, estimator: str = "direct") -> dict:
+    out_json = tmp / f"{name}.json".replace(" ", "-")
+    cmd = [sys.executable, __file__, "--child", str(robot_file), source, str(seconds), str(warmup), str(out_json),
+           estimator]
     if record:
-        cmd.append(str(tmp / f"rec-{name}"))
+        cmd.append(str(tmp / f"rec-{name}".replace(" ", "-")))
     server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     client = None
     try:
@@ -220,8 +225,8 @@ def main() -> int:
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        robot_file, source, seconds, warmup, out_json, *record = args.child
-        child(robot_file, source, float(seconds), float(warmup), out_json, record[0] if record else None)
+        robot_file, source, seconds, warmup, out_json, estimator, *record = args.child
+        child(robot_file, source, float(seconds), float(warmup), out_json, estimator, record[0] if record else None)
         return 0
     from snakesense import Robot
 
@@ -239,12 +244,13 @@ def main() -> int:
         write_can_log(tmp / "sim.log", robot, length)
         results = []
         load_before = os.getloadavg()
-        scenarios = (("csv", f"replay:{tmp / 'angles.csv'}", False), ("can", f"replay:{tmp / 'sim.log'}", False),
-                     ("csv+record", f"replay:{tmp / 'angles.csv'}", True))
+        csv, log = f"replay:{tmp / 'angles.csv'}", f"replay:{tmp / 'sim.log'}"
+        scenarios = (("csv", csv, False, "direct"), ("can", log, False, "direct"), ("csv+record", csv, True, "direct"),
+                     ("csv chain", csv, False, "chain"), ("can chain", log, False, "chain"))
         for repeat in range(1, repeats + 1):
-            for name, source, record in scenarios:
+            for name, source, record, estimator in scenarios:
                 print(f"bench_live: {name} #{repeat}: {warmup:g} s warm-up, {seconds:g} s window ...", flush=True)
-                d = run_scenario(f"{name}-{repeat}", robot_file, source, seconds, warmup, tmp, record)
+                d = run_scenario(f"{name}-{repeat}", robot_file, source, seconds, warmup, tmp, record, estimator)
                 d.update(name=name, repeat=repeat)
                 results.append(d)
         load_after = os.getloadavg()
@@ -258,11 +264,12 @@ def main() -> int:
     lines += ["| " + " | ".join(row(d)) + " |" for d in results]
     lines += ["", f"Targets: arrival -> send p99 <= {TARGET_P99_MS:g} ms, CPU <= {TARGET_CPU:g} % of one core.",
               "csv: samples arrive on the ticks (the pipeline's own latency); can: the simulated network's "
-              "random sensor phases (the wait for the tick included); csv+record: with --record. load avg: the 1-minute load "
+              "random sensor phases (the wait for the tick included); csv+record: with --record; chain: --estimator chain. "
+              "load avg: the 1-minute load "
               "average at the end of the run (2 cores).", ""]
     lines.append(f"Median over the {repeats} run(s) of each scenario:")
     lines.append("")
-    for name, _, _ in scenarios:
+    for name, *_ in scenarios:
         runs = [d for d in results if d["name"] == name]
         send_p99 = float(np.median([pct(d["send_ms"], 99) for d in runs]))
         send_p50 = float(np.median([pct(d["send_ms"], 50) for d in runs]))
