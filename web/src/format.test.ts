@@ -30,14 +30,19 @@ describe("format", () => {
     expect(age(null)).toBe(DASH);
   });
 
-  it("sensor rows: missing and stale from the server first, then a large |twist|", () => {
+  it("sensor rows: missing and stale from the server first, then the chain's distrust, then a large |twist|", () => {
+    expect(sensorRowState({ ...sensor(3, "ok", 7), distrusted: true }, 5)).toBe("distrusted");
+    expect(sensorRowState({ ...sensor(3, "stale", 0), distrusted: true }, 5)).toBe("stale");
+    expect(sensorRowState({ ...sensor(4, "ok", 18), heading_residual_deg: 0.1, distrusted: false }, 5)).toBe("ok"); // the chain trusts it
     expect(sensorRowState(sensor(1, "ok", 0.5), 5)).toBe("ok");
     expect(sensorRowState(sensor(1, "ok", -7.5), 5)).toBe("twist");
     expect(sensorRowState(sensor(1, "stale", 9), 5)).toBe("stale");
     expect(sensorRowState(sensor(2, "missing", null, null), 5)).toBe("missing");
     expect(sensorRowState(sensor(0, "ok", null), 5)).toBe("ok");
     const sensors = [sensor(0, "ok", null), sensor(1, "ok", 6), sensor(2, "stale", 0), sensor(3, "missing", null, null), sensor(4, "ok", -1)];
-    expect(healthCounts(sensors, 5, { ok: 9, stale: 9, missing: 9, twist: 9 })).toEqual({ ok: 2, stale: 1, missing: 1, twist: 1 });
+    expect(healthCounts(sensors, 5, { ok: 9, stale: 9, missing: 9, distrusted: 9, twist: 9 })).toEqual({ ok: 2, stale: 1, missing: 1, distrusted: 0, twist: 1 });
+    sensors[4].distrusted = true;
+    expect(healthCounts(sensors, 5, { ok: 0, stale: 0, missing: 0, distrusted: 0, twist: 0 }).distrusted).toBe(1);
     expect(namesNotOk(sensors)).toBe("P2, P3");
   });
 

@@ -28,14 +28,18 @@ export function runTime(s: number | null | undefined): string {
   return h > 0 ? `${h}:${String(min).padStart(2, "0")}:${ss}` : `${min}:${ss}`;
 }
 
-export type RowState = "ok" | "stale" | "missing" | "twist";
+export type RowState = "ok" | "stale" | "missing" | "distrusted" | "twist";
 
 /**
- * The highlight of a sensor row: missing and stale (from the server) first, then a twist
- * residual beyond twistWarnDeg (the sign of magnetic disturbance or a loose sensor).
+ * The highlight of a sensor row: missing and stale (from the server) first; then, with the
+ * chain estimator (the sensor has a heading residual), whether it distrusts the sensor's
+ * heading; without it, a twist residual beyond twistWarnDeg (the sign of magnetic disturbance
+ * or a loose sensor: a twist is the joint's, of two sensors, where the chain names the one).
  */
 export function sensorRowState(s: SensorHealth, twistWarnDeg: number): RowState {
   if (s.status !== "ok") return s.status;
+  if (s.distrusted) return "distrusted";
+  if (s.heading_residual_deg !== null && s.heading_residual_deg !== undefined) return "ok";
   return s.twist_deg !== null && Math.abs(s.twist_deg) > twistWarnDeg ? "twist" : "ok";
 }
 
@@ -43,12 +47,13 @@ export interface HealthCounts {
   ok: number;
   stale: number;
   missing: number;
+  distrusted: number;
   twist: number;
 }
 
 /** How many sensors are in each state (for the status line). Fills and returns `out`. */
 export function healthCounts(sensors: readonly SensorHealth[], twistWarnDeg: number, out: HealthCounts): HealthCounts {
-  out.ok = out.stale = out.missing = out.twist = 0;
+  out.ok = out.stale = out.missing = out.distrusted = out.twist = 0;
   for (const s of sensors) out[sensorRowState(s, twistWarnDeg)]++;
   return out;
 }

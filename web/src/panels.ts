@@ -69,7 +69,7 @@ export class Panels {
   private platforms: Cells | null = null;
   private sensors: Cells | null = null;
   private readonly rowStates: RowState[] = [];
-  private readonly counts: HealthCounts = { ok: 0, stale: 0, missing: 0, twist: 0 };
+  private readonly counts: HealthCounts = { ok: 0, stale: 0, missing: 0, distrusted: 0, twist: 0 };
   private badMessages = 0;
 
   setRobot(robot: RobotInfo): void {
@@ -79,7 +79,7 @@ export class Panels {
     const range = (from: number, count: number, prefix: string) => Array.from({ length: count }, (_, i) => `${prefix}${from + i}`);
     this.joints = new Cells(this.$("joints-body") as HTMLTableSectionElement, range(1, n, "J"), 2);
     this.platforms = new Cells(this.$("platforms-body") as HTMLTableSectionElement, range(1, n, "P"), 6);
-    this.sensors = new Cells(this.$("sensors-body") as HTMLTableSectionElement, range(0, n + 1, "P"), 3);
+    this.sensors = new Cells(this.$("sensors-body") as HTMLTableSectionElement, range(0, n + 1, "P"), 4);
     // the platform table is long for a long robot: open by default only for a short one
     const details = this.$("platforms-body").closest("details");
     if (details) details.open = n <= 10;
@@ -169,6 +169,7 @@ export class Panels {
         sensors.set(i, 0, age(s.age_ms));
         sensors.set(i, 1, s.status);
         sensors.set(i, 2, i === 0 ? "" : fixed(s.twist_deg, 2));
+        sensors.set(i, 3, fixed(s.heading_residual_deg, 2)); // the chain's; a dash with direct
       }
       const state = sensorRowState(s, TWIST_WARN_DEG); // the discs show it even when the table is closed
       if (this.rowStates[i] !== state) {
@@ -177,9 +178,9 @@ export class Panels {
       }
     }
     const c = healthCounts(frame.sensors, TWIST_WARN_DEG, this.counts);
-    const text = `sensors ${c.ok} ok` + (c.stale ? ` \u00b7 ${c.stale} stale` : "") + (c.missing ? ` \u00b7 ${c.missing} missing` : "") + (c.twist ? ` \u00b7 ${c.twist} twisted` : "");
+    const text = `sensors ${c.ok} ok` + (c.stale ? ` \u00b7 ${c.stale} stale` : "") + (c.missing ? ` \u00b7 ${c.missing} missing` : "") + (c.distrusted ? ` \u00b7 ${c.distrusted} distrusted` : "") + (c.twist ? ` \u00b7 ${c.twist} twisted` : "");
     this.health.textContent = text;
-    this.health.className = c.missing || c.stale ? "health bad" : c.twist ? "health warn" : "health";
+    this.health.className = c.missing || c.stale ? "health bad" : c.twist || c.distrusted ? "health warn" : "health";
     return this.rowStates;
   }
 }

@@ -1,6 +1,6 @@
 import { describe, expect, it } from "vitest";
 import { checkFrame, frameIsValid, parseFrame, parseMessage, parseRobot, ProtocolError, sameGeometry } from "./protocol";
-import { frameJson, ROBOT } from "./testing/fixtures";
+import { chainFrameJson, frameJson, ROBOT } from "./testing/fixtures";
 
 const copy = <T>(x: T): T => JSON.parse(JSON.stringify(x)) as T;
 
@@ -71,6 +71,21 @@ describe("parseFrame", () => {
     expect(errorOf(() => parseFrame({ ...frameJson(), run_s: "1" }, 2))).toBe('run_s: expected a finite number, got "1"');
   });
 
+  it("reads the chain estimator's fields, and fills them for a frame without", () => {
+    const f = parseFrame(chainFrameJson(), 2);
+    expect(f.sensors.map((s) => [s.heading_residual_deg, s.distrusted])).toEqual([[0.4, false], [null, false], [12.5, true]]);
+    expect(f.chain).toEqual({ iterations: 4, converged: true, cost: 3.25, at_limit: 0, unobservable: [2] });
+    const d = parseFrame(frameJson(), 2);
+    expect(d.chain).toBeUndefined();
+    expect(d.sensors.every((s) => s.heading_residual_deg === null && s.distrusted === false)).toBe(true);
+    const bad = chainFrameJson();
+    (bad.chain as Record<string, unknown>).unobservable = [0];
+    expect(errorOf(() => parseFrame(bad, 2))).toBe("chain.unobservable[0]: expected an integer >= 1, got 0");
+    const flag = chainFrameJson();
+    (flag.sensors as Record<string, unknown>[])[1].distrusted = "yes";
+    expect(errorOf(() => parseFrame(flag, 2))).toBe('sensors[1].distrusted: expected true or false, got "yes"');
+  });
+
   it("refuses frames of another size or with wrong types, naming the field", () => {
     expect(errorOf(() => parseFrame(frameJson(), 3))).toBe("joints_deg: expected 3 items, got 2");
     const j = frameJson();
@@ -130,8 +145,8 @@ describe("the fast frame check", () => {
     return [prefix, ...keys.flatMap((k) => paths((v as Record<string | number, unknown>)[k], [...prefix, k]))];
   }
 
-  function corrupted(path: (string | number)[], value: unknown): unknown {
-    const j = JSON.parse(JSON.stringify(frameJson())) as Record<string | number, unknown>;
+  function corrupted(path: (string | number)[], value: unknown, frame: () => Record<string, unknown>): unknown {
+    const j = JSON.parse(JSON.stringify(frame())) as Record<string | number, unknown>;
     if (path.length === 0) return value;
     let o = j as Record<string | number, unknown>;
     for (const k of path.slice(0, -1)) o = o[k] as Record<string | number, unknown>;
@@ -143,14 +158,14 @@ describe("the fast frame check", () => {
     return j;
   }
 
-  it("agrees with checkFrame on every single corruption of a frame", () => {
+  it.each([["direct", frameJson], ["chain", chainFrameJson]])("agrees with checkFrame on every single corruption of a %s frame", (_, frame) => {
     let invalid = 0, total = 0;
-    for (const path of paths(frameJson()))
+    for (const path of paths(frame()))
       for (const value of BAD_VALUES) {
-        const fast = frameIsValid(corrupted(path, value), 2);
+        const fast = frameIsValid(corrupted(path, value, frame), 2);
         let slow = true;
         try {
-          checkFrame(corrupted(path, value), 2);
+          checkFrame(corrupted(path, value, frame), 2);
         } catch (e) {
           expect(e).toBeInstanceOf(ProtocolError);
           slow = false;

@@ -39,6 +39,19 @@ export interface SensorHealth {
   age_ms: number | null; // null: never heard from
   status: SensorStatus;
   twist_deg: number | null; // twist of joint i (between P(i-1) and Pi); null for sensor 0
+  // with the chain estimator only (docs/api.md): measured minus fitted heading (null: left out),
+  // and whether the fit distrusts this sensor's heading; parsing fills null and false otherwise
+  heading_residual_deg?: number | null;
+  distrusted?: boolean;
+}
+
+/** The chain estimator's figures of a frame (docs/estimators.md, "Health"). */
+export interface ChainHealth {
+  iterations: number;
+  converged: boolean;
+  cost: number | null;
+  at_limit: number;
+  unobservable: number[]; // joints 1..n whose rotation about the vertical no tilt sees
 }
 
 /**
@@ -53,6 +66,7 @@ export interface Frame {
   platforms: Pose[]; // P1..Pn
   g: Pose;
   sensors: SensorHealth[]; // P0..Pn
+  chain?: ChainHealth; // with --estimator chain only
   latency_ms: number | null;
   degraded: boolean;
   paused: boolean;
@@ -236,6 +250,16 @@ export function checkFrame(json: unknown, modules: number): Frame {
     const status = str(field(s, "status", w), `${w}.status`);
     if (!STATUSES.includes(status)) throw new ProtocolError(`${w}.status`, `expected "ok", "stale" or "missing", got ${describe(status)}`);
     s.twist_deg = numOrNull(s.twist_deg, `${w}.twist_deg`);
+    s.heading_residual_deg = numOrNull(s.heading_residual_deg, `${w}.heading_residual_deg`);
+    s.distrusted = optBool(s, "distrusted", `${w}.`);
+  }
+  if ("chain" in o) {
+    const c = object(o.chain, "chain");
+    int(field(c, "iterations", "chain"), "chain.iterations", 0);
+    bool(field(c, "converged", "chain"), "chain.converged");
+    c.cost = numOrNull(c.cost, "chain.cost");
+    int(field(c, "at_limit", "chain"), "chain.at_limit", 0);
+    array(field(c, "unobservable", "chain"), "chain.unobservable").forEach((j, k) => int(j, `chain.unobservable[${k}]`, 1));
   }
   o.latency_ms = numOrNull(o.latency_ms, "latency_ms");
   o.degraded = optBool(o, "degraded", "");
@@ -284,6 +308,16 @@ function fixFlag(o: Obj, key: string): boolean {
   return true;
 }
 
+function isCount(v: unknown, min: number): boolean {
+  return Number.isInteger(v) && (v as number) >= min;
+}
+
+function chainIsValid(c: unknown): boolean {
+  if (!isObj(c) || !isCount(c.iterations, 0) || typeof c.converged !== "boolean" || !isCount(c.at_limit, 0)) return false;
+  if (!fixNumOrNull(c, "cost") || !Array.isArray(c.unobservable)) return false;
+  return c.unobservable.every((j) => isCount(j, 1));
+}
+
 /** Whether json is a valid frame of `modules` modules; normalises it in place like checkFrame. */
 export function frameIsValid(json: unknown, modules: number): boolean {
   if (!isObj(json)) return false;
@@ -301,7 +335,9 @@ export function frameIsValid(json: unknown, modules: number): boolean {
     if (!isObj(s) || !Number.isInteger(s.platform) || (s.platform as number) < 0) return false;
     if (s.status !== "ok" && s.status !== "stale" && s.status !== "missing") return false;
     if (!fixNumOrNull(s, "age_ms") || !fixNumOrNull(s, "twist_deg")) return false;
+    if (!fixNumOrNull(s, "heading_residual_deg") || !fixFlag(s, "distrusted")) return false;
   }
+  if (o.chain !== undefined && !chainIsValid(o.chain)) return false;
   return fixNumOrNull(o, "latency_ms") && fixFlag(o, "degraded") && fixFlag(o, "paused") && fixFlag(o, "recording") && calibrationIsValid(o.calibration);
 }
 

@@ -356,7 +356,7 @@ export class RobotScene {
       if (r.states[i] === states[i]) continue;
       r.states[i] = states[i];
       const s = states[i];
-      r.discs.setColorAt(i, s === "stale" ? STALE_COLOUR : s === "missing" ? MISSING_COLOUR : s === "twist" ? TWIST_COLOUR : i === 0 ? BASE_COLOUR : DISC_COLOUR);
+      r.discs.setColorAt(i, s === "stale" ? STALE_COLOUR : s === "missing" ? MISSING_COLOUR : s === "twist" || s === "distrusted" ? TWIST_COLOUR : i === 0 ? BASE_COLOUR : DISC_COLOUR);
       changed = true;
     }
     if (changed && r.discs.instanceColor) {

@@ -41,3 +41,15 @@ export function frameJson(seq = 7): Record<string, unknown> {
     recording: false,
   };
 }
+
+/** The same frame as the chain estimator sends it (docs/api.md): residuals, flags, the chain object. */
+export function chainFrameJson(seq = 7): Record<string, unknown> {
+  const j = frameJson(seq);
+  const residuals = [0.4, null, 12.5];
+  (j.sensors as Record<string, unknown>[]).forEach((s, i) => {
+    s.heading_residual_deg = residuals[i];
+    s.distrusted = i === 2;
+  });
+  j.chain = { iterations: 4, converged: true, cost: 3.25, at_limit: 0, unobservable: [2] };
+  return j;
+}
