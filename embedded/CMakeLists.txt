@@ -1,0 +1,93 @@
+# The core on a Cortex-M4F: cross build, target tests, feature images, benchmark, HIL firmware.
+#   cmake -S embedded -B build/embedded/arm -G Ninja -DCMAKE_TOOLCHAIN_FILE=$PWD/embedded/cmake/arm-none-eabi.cmake
+#   cmake --build build/embedded/arm
+# `make embedded` does this, builds the node firmware (embedded/avr) and runs embedded/report.py.
+# What each image is for and how it runs: docs/embedded.md.
+cmake_minimum_required(VERSION 3.18...3.31)
+project(snakesense_embedded LANGUAGES C)
+
+if(NOT CMAKE_SYSTEM_PROCESSOR STREQUAL "arm" OR NOT CMAKE_C_COMPILER_ID STREQUAL "GNU")
+  message(FATAL_ERROR "embedded/: configure with -DCMAKE_TOOLCHAIN_FILE=<absolute path of the repository>/embedded/cmake/arm-none-eabi.cmake")
+endif()
+
+get_filename_component(SS_REPO "${CMAKE_CURRENT_SOURCE_DIR}/.." ABSOLUTE)
+set(SS_TARGET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/target")
+find_package(Python3 3.11 COMPONENTS Interpreter REQUIRED)
+
+# Every source of the core, so that a new module (core/src/ss_chain.c, ...) is built here too.
+file(GLOB SS_CORE_SOURCES CONFIGURE_DEPENDS "${SS_REPO}/core/src/*.c")
+list(SORT SS_CORE_SOURCES)
+
+set(SS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+
+# The core in one precision (float: -DSS_USE_FLOAT, the FPU; double: software) and one -O level.
+# -fno-math-errno: the core never reads errno, and without it sqrtf is VSQRT.F32 plus a call into
+# newlib's errno-setting sqrtf for negative arguments (pulling newlib's reentrancy data into RAM).
+function(ss_core_variant precision opt)
+  set(lib ss_core_${precision}_${opt})
+  add_library(${lib} STATIC ${SS_CORE_SOURCES})
+  target_include_directories(${lib} PUBLIC "${SS_REPO}/core/include")
+  set_target_properties(${lib} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  target_compile_options(${lib} PRIVATE -${opt} -fno-math-errno ${SS_WARNINGS})
+  if(precision STREQUAL "float")
+    target_compile_definitions(${lib} PUBLIC SS_USE_FLOAT)
+    # a float promoted to double is a software routine on this FPU
+    target_compile_options(${lib} PRIVATE -Wdouble-promotion)
+  endif()
+endfunction()
+
+# A program for one machine (stm32f405: QEMU netduinoplus2; mps2-an386) on one core variant,
+# linked against newlib-nano without stdio. STDIO: the test programs, linked against full newlib
+# (its printf and scanf have %zu and %lf, which nano's lack) with stdio, files and heap through
+# semihosting (librdimon).
+function(ss_target_program name machine precision opt)
+  cmake_parse_arguments(P "STDIO" "" "SOURCES;DEFINES;INCLUDES" ${ARGN})
+  add_executable(${name} ${P_SOURCES} "${SS_TARGET_DIR}/startup.c")
+  set_target_properties(${name} PROPERTIES SUFFIX ".elf" C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  target_include_directories(${name} PRIVATE "${SS_TARGET_DIR}" ${P_INCLUDES})
+  target_compile_options(${name} PRIVATE -${opt} -Wall -Wextra)
+  target_compile_definitions(${name} PRIVATE ${P_DEFINES})
+  target_link_libraries(${name} PRIVATE ss_core_${precision}_${opt} m)
+  target_link_options(${name} PRIVATE "-T${SS_TARGET_DIR}/${machine}.ld" "-L${SS_TARGET_DIR}"
+                      "-Wl,-Map=${CMAKE_CURRENT_BINARY_DIR}/${name}.map")
+  set_property(TARGET ${name} APPEND PROPERTY LINK_DEPENDS "${SS_TARGET_DIR}/${machine}.ld" "${SS_TARGET_DIR}/sections.ld")
+  if(P_STDIO)
+    target_compile_definitions(${name} PRIVATE SS_TARGET_NEWLIB_STDIO)
+    target_link_options(${name} PRIVATE --specs=rdimon.specs)
+  else()
+    target_link_options(${name} PRIVATE --specs=nano.specs)
+  endif()
+endfunction()
+
+# The link check: no heap, no stdio (and in a float build no software double) in what the core pulls in.
+function(ss_link_check name precision)
+  add_custom_command(TARGET ${name} POST_BUILD
+    COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DELF=$<TARGET_FILE:${name}> -DPRECISION=${precision}
+            -P "${CMAKE_CURRENT_SOURCE_DIR}/cmake/link_check.cmake"
+    VERBATIM)
+endfunction()
+
+set(SS_BUILDS float_Os float_O2 double_Os double_O2)
+foreach(build ${SS_BUILDS})
+  string(REPLACE "_" ";" parts ${build})
+  list(GET parts 0 precision)
+  list(GET parts 1 opt)
+  ss_core_variant(${precision} ${opt})
+
+  # Feature images (flash and RAM per feature), linked against newlib-nano without stdio.
+  foreach(feature baseline direct wt901 can)
+    ss_target_program(size_${feature}_${build} stm32f405 ${precision} ${opt} SOURCES sizes/${feature}.c)
+    ss_link_check(size_${feature}_${build} ${precision})
+  endforeach()
+
+endforeach()
+
+# Is there a chain estimator? report.py reads this to fill the report's "chain" slot.
+set(SS_CHAIN_SOURCE "${SS_REPO}/core/src/ss_chain.c")
+if(EXISTS "${SS_CHAIN_SOURCE}")
+  set(SS_HAVE_CHAIN 1)
+else()
+  set(SS_HAVE_CHAIN 0)
+endif()
+file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/build_info.json"
+  "{\"have_chain\": ${SS_HAVE_CHAIN}, \"compiler\": \"${CMAKE_C_COMPILER_VERSION}\", \"builds\": \"${SS_BUILDS}\"}\n")

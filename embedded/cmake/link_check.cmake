@@ -1,0 +1,27 @@
+# Link check of a target image (cmake -DNM=... -DELF=... -DPRECISION=float|double -P link_check.cmake):
+# the image must contain no heap (malloc & co., sbrk) and no stdio (printf & co., FILE streams,
+# the newlib syscalls behind them); in a float build also no software double-precision routine
+# (the FPU is single precision: a double there is a call into libgcc). Fails the build, naming them.
+execute_process(COMMAND "${NM}" --defined-only "${ELF}" OUTPUT_VARIABLE symbols RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "link check: ${NM} failed on ${ELF}")
+endif()
+set(heap "^_*(malloc|calloc|realloc|reallocf|free|memalign|valloc|pvalloc|malloc_r|calloc_r|realloc_r|free_r|memalign_r|sbrk|sbrk_r|_malloc_r|_free_r)$|malloc")
+set(stdio "printf|scanf|^_*(puts|fputs|putchar|fputc|putc|getc|getchar|fgetc|fgets|fwrite|fread|fopen|fdopen|fclose|fflush|fseek|ftell|setvbuf|perror)(_r)?$|^__sfp|^__sinit|^__swrite|^__sread|^__smakebuf|^_*(write|read|open|close|lseek|fstat|isatty)(_r)?$")
+set(soft_double "^__aeabi_(d[a-z]+|f2d|l2d|ul2d|i2d|ui2d|cd[a-z]+)$|^__(adddf3|subdf3|muldf3|divdf3|extendsfdf2|truncdfsf2|fixdfsi|floatsidf|cmpdf2|eqdf2|nedf2|gedf2|gtdf2|ledf2|ltdf2|unorddf2)$")
+string(REPLACE "\n" ";" lines "${symbols}")
+set(bad)
+foreach(line ${lines})
+  string(REGEX REPLACE "^[0-9a-fA-F]+ [A-Za-z] " "" name "${line}")
+  if(name MATCHES "${heap}")
+    list(APPEND bad "${name} (heap)")
+  elseif(name MATCHES "${stdio}")
+    list(APPEND bad "${name} (stdio)")
+  elseif(PRECISION STREQUAL "float" AND name MATCHES "${soft_double}")
+    list(APPEND bad "${name} (software double in a float build)")
+  endif()
+endforeach()
+if(bad)
+  list(JOIN bad ", " bad)
+  message(FATAL_ERROR "link check failed for ${ELF}: ${bad}")
+endif()

@@ -1,0 +1,7 @@
+/* ARM MPS2 AN386 (QEMU -M mps2-an386, Cortex-M4F): 4 MB SSRAM1 for code at 0, 4 MB SSRAM2/3 at 0x20000000. */
+MEMORY
+{
+    FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4096K
+    RAM (rwx)  : ORIGIN = 0x20000000, LENGTH = 4096K
+}
+INCLUDE sections.ld

@@ -1,0 +1,7 @@
+/* STM32F405 (QEMU -M netduinoplus2): 1 MB flash at 0x08000000, 128 KB SRAM at 0x20000000. */
+MEMORY
+{
+    FLASH (rx) : ORIGIN = 0x08000000, LENGTH = 1024K
+    RAM (rwx)  : ORIGIN = 0x20000000, LENGTH = 128K
+}
+INCLUDE sections.ld
