@@ -82,6 +82,21 @@ foreach(build ${SS_BUILDS})
 
 endforeach()
 
+# The C core's own tests on the target (mps2-an386: 4 MB of RAM for the test programs, which load
+# whole CSV files), reading testdata/ on the host through semihosting. Double precision runs its
+# tests at -O2 only: its libm comparisons take a minute in QEMU.
+foreach(build float_Os float_O2 double_O2)
+  string(REPLACE "_" ";" parts ${build})
+  list(GET parts 0 precision)
+  list(GET parts 1 opt)
+  ss_target_program(test_core_${build} mps2-an386 ${precision} ${opt} STDIO
+    SOURCES "${SS_REPO}/core/tests/test_core.c" "${SS_REPO}/core/tests/vectors.c" "${SS_REPO}/core/tests/check.c"
+    DEFINES "SS_TESTDATA_DIR=\"${SS_REPO}/testdata\"")
+  ss_target_program(test_sensors_${build} mps2-an386 ${precision} ${opt} STDIO
+    SOURCES "${SS_REPO}/core/tests/test_sensors.c" "${SS_REPO}/core/tests/check.c"
+    DEFINES "SS_TESTDATA_DIR=\"${SS_REPO}/testdata\"")
+endforeach()
+
 # Is there a chain estimator? report.py reads this to fill the report's "chain" slot.
 set(SS_CHAIN_SOURCE "${SS_REPO}/core/src/ss_chain.c")
 if(EXISTS "${SS_CHAIN_SOURCE}")
