@@ -80,6 +80,25 @@ foreach(build ${SS_BUILDS})
     ss_link_check(size_${feature}_${build} ${precision})
   endforeach()
 
+  # The benchmark: ss_shape_from_euler on the embedded test cases (n = 4, 10, 20).
+  set(cases_c "${CMAKE_CURRENT_BINARY_DIR}/bench_cases_${precision}.c")
+  if(NOT TARGET bench_cases_${precision})
+    set(SS_BENCH_CASES n4_yx n10_xy n20_yx)
+    set(case_files)
+    foreach(c ${SS_BENCH_CASES})
+      list(APPEND case_files "${SS_REPO}/testdata/cases/${c}/robot.toml" "${SS_REPO}/testdata/cases/${c}/angles.csv")
+    endforeach()
+    add_custom_command(OUTPUT "${cases_c}"
+      COMMAND Python3::Interpreter "${CMAKE_CURRENT_SOURCE_DIR}/tools/embed_cases.py" "${SS_REPO}/testdata" "${cases_c}" ${SS_BENCH_CASES}
+      DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/tools/embed_cases.py" ${case_files}
+      COMMENT "embedding testdata cases ${SS_BENCH_CASES} (${precision})" VERBATIM)
+    add_custom_target(bench_cases_${precision} DEPENDS "${cases_c}")
+  endif()
+  ss_target_program(bench_${build} stm32f405 ${precision} ${opt}
+    SOURCES bench/bench.c "${cases_c}" INCLUDES "${CMAKE_CURRENT_SOURCE_DIR}/bench")
+  add_dependencies(bench_${build} bench_cases_${precision})
+  ss_link_check(bench_${build} ${precision})
+
 endforeach()
 
 # The C core's own tests on the target (mps2-an386: 4 MB of RAM for the test programs, which load
