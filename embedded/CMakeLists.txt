@@ -99,6 +99,10 @@ foreach(build ${SS_BUILDS})
   add_dependencies(bench_${build} bench_cases_${precision})
   ss_link_check(bench_${build} ${precision})
 
+  # The HIL firmware, one per precision and -O level.
+  ss_target_program(hil_firmware_${build} stm32f405 ${precision} ${opt}
+    SOURCES hil/firmware.c DEFINES "SS_HIL_BUILD=\"snakesense ${precision} -${opt}\"")
+  ss_link_check(hil_firmware_${build} ${precision})
 endforeach()
 
 # The C core's own tests on the target (mps2-an386: 4 MB of RAM for the test programs, which load
