@@ -1,0 +1,16 @@
+# CMake toolchain file: Debian's gcc-avr and avr-libc for the AT90CAN128 (the AST-CAN485 node boards).
+#   cmake -S embedded/avr -B build/embedded/avr -DCMAKE_TOOLCHAIN_FILE=$PWD/embedded/cmake/avr.cmake
+set(CMAKE_SYSTEM_NAME Generic)
+set(CMAKE_SYSTEM_PROCESSOR avr)
+set(CMAKE_C_COMPILER avr-gcc)
+set(CMAKE_AR avr-ar)
+set(CMAKE_RANLIB avr-ranlib)
+set(CMAKE_SIZE avr-size)
+set(CMAKE_NM avr-nm)
+set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
+set(SS_AVR_MCU at90can128 CACHE STRING "avr-gcc -mmcu")
+set(CMAKE_C_FLAGS_INIT "-mmcu=${SS_AVR_MCU} -ffunction-sections -fdata-sections")
+set(CMAKE_EXE_LINKER_FLAGS_INIT "-mmcu=${SS_AVR_MCU} -Wl,--gc-sections")
+set(CMAKE_FIND_ROOT_PATH_MODE_PROGRAM NEVER)
+set(CMAKE_FIND_ROOT_PATH_MODE_LIBRARY ONLY)
+set(CMAKE_FIND_ROOT_PATH_MODE_INCLUDE ONLY)
