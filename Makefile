@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 DEPS   := $(VENV)/.deps-installed
 JOBS   ?= 2
 
-.PHONY: demo test check-layout test-c test-fuzz test-web test-py web install bench clean
+.PHONY: demo test check-layout test-c test-fuzz test-web test-py web install bench embedded clean
 
 # The virtual environment with the build tools and every runtime and test dependency.
 $(DEPS): pyproject.toml
@@ -58,6 +58,25 @@ test: check-layout test-c test-fuzz test-web test-py
 
 bench: install
 	$(PY) bench/run.py
+
+# The core on a Cortex-M4F and the node firmware on the AT90CAN128 (docs/embedded.md): cross builds
+# with a link check, the C tests on the emulated MCU, the QEMU HIL test, flash/RAM and per-frame cost
+# -> build/embedded/report.json. Needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi,
+# qemu-system-arm, gcc-avr and avr-libc (.ci/run installs them); no virtual environment, except that
+# the HIL test (embedded/test_qemu_hil.py) runs with $(PY) when it exists (make install first).
+# Without it the HIL test is skipped, unless HIL=required.
+EMB := build/embedded
+embedded:
+	cmake -S embedded -B $(EMB)/arm -G Ninja -DCMAKE_TOOLCHAIN_FILE=$(CURDIR)/embedded/cmake/arm-none-eabi.cmake >/dev/null
+	cmake --build $(EMB)/arm -j$(JOBS)
+	cmake -S embedded/avr -B $(EMB)/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=$(CURDIR)/embedded/cmake/avr.cmake >/dev/null
+	cmake --build $(EMB)/avr -j$(JOBS)
+	rm -f $(EMB)/hil.json
+	@if [ -x $(PY) ]; then echo "$(PY) -m pytest embedded/test_qemu_hil.py"; \
+	  $(PY) -m pytest -q -p no:cacheprovider embedded/test_qemu_hil.py; \
+	elif [ "$(HIL)" = required ]; then echo "make embedded: HIL=required, but there is no $(PY) (make install)" >&2; exit 1; \
+	else echo "make embedded: the QEMU HIL test is SKIPPED: no $(PY) (run make install first)"; fi
+	$(PYTHON) embedded/report.py --build $(EMB) --jobs $(JOBS)
 
 clean:
 	rm -rf build $(VENV) src/snakesense/live/static web/node_modules
