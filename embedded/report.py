@@ -356,7 +356,7 @@ class ArtCache:
             self.lines.popitem(last=False)
 
 
-FLASH_WAIT_STATES = 5  # STM32F405/407 at 168 MHz and 2.7-3.6 V (RM0090, Table 10)
+FLASH_WAIT_STATES = 5  # STM32F405/407 at 168 MHz and 2.7-3.6 V (RM0090, section 3.5.1)
 
 
 def trace_frames(elf: Path, frames: int) -> list[dict]:
@@ -370,6 +370,7 @@ def trace_frames(elf: Path, frames: int) -> list[dict]:
         fifo = os.path.join(tmp, "exec.log")
         os.mkfifo(fifo)
         box: dict = {}
+        reading = threading.Event()
 
         def run() -> None:
             try:
@@ -377,11 +378,14 @@ def trace_frames(elf: Path, frames: int) -> list[dict]:
                                   log=fifo)
             except Exception as e:  # reported below
                 box["error"] = e
-            finally:
-                try:  # unblock the reader if QEMU never opened the log
-                    os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
-                except OSError:
-                    pass
+            finally:  # if QEMU never opened the log, open it once so that the reader's open returns
+                deadline = time.monotonic() + 10.0
+                while not reading.is_set() and time.monotonic() < deadline:
+                    try:
+                        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+                        break
+                    except OSError:  # ENXIO: the reader has not opened it yet
+                        time.sleep(0.01)
 
         thread = threading.Thread(target=run)
         thread.start()
@@ -391,6 +395,7 @@ def trace_frames(elf: Path, frames: int) -> list[dict]:
         stats: dict = {}
         cache = ArtCache()
         with open(fifo, "rb") as log:
+            reading.set()
             for line in log:
                 if not line.startswith(b"Trace "):
                     continue
