@@ -36,6 +36,10 @@ function(ss_core_variant precision opt)
   endif()
 endfunction()
 
+# The start-up's copy and clear loops stay loops: as memcpy/memset calls they would bring libc
+# code into every image that the feature images would then count as the feature's.
+set_source_files_properties("${SS_TARGET_DIR}/startup.c" PROPERTIES COMPILE_OPTIONS -fno-tree-loop-distribute-patterns)
+
 # A program for one machine (stm32f405: QEMU netduinoplus2; mps2-an386) on one core variant,
 # linked against newlib-nano without stdio. STDIO: the test programs, linked against full newlib
 # (its printf and scanf have %zu and %lf, which nano's lack) with stdio, files and heap through

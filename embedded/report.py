@@ -560,7 +560,7 @@ def chain_slot(arm: Path, repo: Path) -> dict:
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--build", default="build/embedded", help="the build directory of `make embedded`")
-    ap.add_argument("--jobs", type=int, default=2, help="QEMU runs in parallel for the tests")
+    ap.add_argument("--jobs", type=int, default=2, help="test programs run in parallel (beside the benchmark)")
     args = ap.parse_args(argv)
     build_dir = Path(args.build)
     arm, avr = build_dir / "arm", build_dir / "avr"
@@ -569,7 +569,7 @@ def main(argv: list[str]) -> int:
     try:
         info = json.loads((arm / "build_info.json").read_text())
         t0 = time.monotonic()
-        with concurrent.futures.ThreadPoolExecutor(max(1, args.jobs - 1)) as pool:
+        with concurrent.futures.ThreadPoolExecutor(max(1, args.jobs)) as pool:
             # the slowest first: the double build's libm comparisons
             futures = {(b, p): pool.submit(run_test, arm, p, b) for b in reversed(TEST_BUILDS)
                        for p in ("test_core", "test_sensors")}
