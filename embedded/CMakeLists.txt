@@ -71,6 +71,13 @@ function(ss_link_check name precision)
     VERBATIM)
 endfunction()
 
+# Is there a chain estimator? The benchmark then runs it too, and report.py fills the "chain" slot.
+set(SS_CHAIN_SOURCE "${SS_REPO}/core/src/ss_chain.c")
+if(EXISTS "${SS_CHAIN_SOURCE}")
+  set(SS_HAVE_CHAIN 1)
+else()
+  set(SS_HAVE_CHAIN 0)
+endif()
 set(SS_BUILDS float_Os float_O2 double_Os double_O2)
 foreach(build ${SS_BUILDS})
   string(REPLACE "_" ";" parts ${build})
@@ -101,6 +108,9 @@ foreach(build ${SS_BUILDS})
   ss_target_program(bench_${build} stm32f405 ${precision} ${opt}
     SOURCES bench/bench.c "${cases_c}" INCLUDES "${CMAKE_CURRENT_SOURCE_DIR}/bench")
   add_dependencies(bench_${build} bench_cases_${precision})
+  if(SS_HAVE_CHAIN)
+    target_compile_definitions(bench_${build} PRIVATE SS_HAVE_CHAIN)
+  endif()
   ss_link_check(bench_${build} ${precision})
 
   # The HIL firmware, one per precision and -O level.
@@ -110,26 +120,28 @@ foreach(build ${SS_BUILDS})
 endforeach()
 
 # The C core's own tests on the target (mps2-an386: 4 MB of RAM for the test programs, which load
-# whole CSV files), reading testdata/ on the host through semihosting. Double precision runs its
-# tests at -O2 only: its libm comparisons take a minute in QEMU.
-foreach(build float_Os float_O2 double_O2)
-  string(REPLACE "_" ";" parts ${build})
-  list(GET parts 0 precision)
-  list(GET parts 1 opt)
-  ss_target_program(test_core_${build} mps2-an386 ${precision} ${opt} STDIO
-    SOURCES "${SS_REPO}/core/tests/test_core.c" "${SS_REPO}/core/tests/vectors.c" "${SS_REPO}/core/tests/check.c"
-    DEFINES "SS_TESTDATA_DIR=\"${SS_REPO}/testdata\"")
-  ss_target_program(test_sensors_${build} mps2-an386 ${precision} ${opt} STDIO
-    SOURCES "${SS_REPO}/core/tests/test_sensors.c" "${SS_REPO}/core/tests/check.c"
-    DEFINES "SS_TESTDATA_DIR=\"${SS_REPO}/testdata\"")
+# whole CSV files), reading testdata/ on the host through semihosting. Every core/tests/test_*.c
+# is a program; the other .c files there are their shared helpers, linked into each (the linker
+# drops what a program does not use). Double precision runs its tests at -O2 only: its libm
+# comparisons take a minute in QEMU.
+file(GLOB SS_TEST_PROGRAM_SOURCES CONFIGURE_DEPENDS "${SS_REPO}/core/tests/test_*.c")
+file(GLOB SS_TEST_HELPER_SOURCES CONFIGURE_DEPENDS "${SS_REPO}/core/tests/*.c")
+list(REMOVE_ITEM SS_TEST_HELPER_SOURCES ${SS_TEST_PROGRAM_SOURCES})
+list(SORT SS_TEST_PROGRAM_SOURCES)
+set(SS_TEST_PROGRAMS)
+foreach(source ${SS_TEST_PROGRAM_SOURCES})
+  get_filename_component(program "${source}" NAME_WE)
+  list(APPEND SS_TEST_PROGRAMS ${program})
+  foreach(build float_Os float_O2 double_O2)
+    string(REPLACE "_" ";" parts ${build})
+    list(GET parts 0 precision)
+    list(GET parts 1 opt)
+    ss_target_program(${program}_${build} mps2-an386 ${precision} ${opt} STDIO
+      SOURCES "${source}" ${SS_TEST_HELPER_SOURCES}
+      DEFINES "SS_TESTDATA_DIR=\"${SS_REPO}/testdata\"")
+  endforeach()
 endforeach()
 
-# Is there a chain estimator? report.py reads this to fill the report's "chain" slot.
-set(SS_CHAIN_SOURCE "${SS_REPO}/core/src/ss_chain.c")
-if(EXISTS "${SS_CHAIN_SOURCE}")
-  set(SS_HAVE_CHAIN 1)
-else()
-  set(SS_HAVE_CHAIN 0)
-endif()
+list(JOIN SS_TEST_PROGRAMS "\", \"" test_programs)
 file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/build_info.json"
-  "{\"have_chain\": ${SS_HAVE_CHAIN}, \"compiler\": \"${CMAKE_C_COMPILER_VERSION}\", \"builds\": \"${SS_BUILDS}\"}\n")
+  "{\"have_chain\": ${SS_HAVE_CHAIN}, \"compiler\": \"${CMAKE_C_COMPILER_VERSION}\", \"test_programs\": [\"${test_programs}\"]}\n")

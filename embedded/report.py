@@ -41,6 +41,8 @@ CPU_HZ = 168_000_000          # the STM32F405/407 at its maximum clock; QEMU net
 ICOUNT_NS_PER_INSN = 1        # -icount shift=0
 TRACE_FIRST, TRACE_COUNT = 1, 2   # frames traced per case (frame 0 is the straight robot)
 TARGET_DIRECT_N20_FLOAT = 40_000  # instructions per frame, issue 13
+TARGET_CHAIN_N20_FLOAT_US = 5_000  # us per frame at 168 MHz, issue 13 ("100 Hz with room to spare")
+CHAIN_TARGET_FATAL = False         # reported, not yet failing the run: the chain estimator is new (issue 11)
 QEMU_TIMEOUT_S = 600
 
 
@@ -104,7 +106,7 @@ def vectors_summary(tests: dict) -> dict:
     for build, programs in tests.items():
         largest = {}
         for key in ("joint_deg", "twist_deg", "xyz_mm", "rpy_tolerance_units", "matrix"):
-            rows = [c for c in programs["test_core"]["cases"]]
+            rows = programs["test_core"]["cases"] if "test_core" in programs else []
             if rows:
                 worst = max(rows, key=lambda c: c[key])
                 largest[key] = {"value": worst[key], "case": worst["case"], "path": worst["path"]}
@@ -114,7 +116,7 @@ def vectors_summary(tests: dict) -> dict:
         builds[build] = {"programs": {k: {x: v[x] for x in ("passed", "failed", "exit_code", "failures")}
                                       for k, v in programs.items()}, "largest_errors": largest}
     return {"machine": "qemu-system-arm -M mps2-an386 (Cortex-M4F), testdata/ read through semihosting",
-            "programs": "core/tests/test_core.c and test_sensors.c, unchanged",
+            "programs": "every core/tests/test_*.c, unchanged (largest errors: test_core.c's testdata cases)",
             "tolerance": ("float builds: core/tests/test_core.c case_tolerances(): joint angles and twist "
                           "64 FLT_EPSILON rad (4.4e-4 deg); body orientation (n+1) * 16 FLT_EPSILON rad "
                           "(roll and yaw divided by cos(pitch)); positions (n+1) * 16 FLT_EPSILON * chain "
@@ -359,8 +361,8 @@ class ArtCache:
 FLASH_WAIT_STATES = 5  # STM32F405/407 at 168 MHz and 2.7-3.6 V (RM0090, section 3.5.1)
 
 
-def trace_frames(elf: Path, frames: int) -> list[dict]:
-    """Exact instructions, mix and modelled cycles of each frame between the bench markers."""
+def trace_frames(elf: Path, args: list[str]) -> list[dict]:
+    """Exact instructions, mix and modelled cycles of each frame between the bench markers, in order."""
     table = disassemble(elf)
     syms = symbols(elf)
     begin, begin_size = syms["bench_frame_begin"]
@@ -374,8 +376,7 @@ def trace_frames(elf: Path, frames: int) -> list[dict]:
 
         def run() -> None:
             try:
-                box["run"] = qemu("netduinoplus2", elf, ["trace", f"first={TRACE_FIRST}", f"count={TRACE_COUNT}"],
-                                  log=fifo)
+                box["run"] = qemu("netduinoplus2", elf, args, log=fifo)
             except Exception as e:  # reported below
                 box["error"] = e
             finally:  # if QEMU never opened the log, open it once so that the reader's open returns
@@ -436,32 +437,40 @@ def trace_frames(elf: Path, frames: int) -> list[dict]:
         raise box["error"]
     if box["run"].returncode != 0:
         raise ReportError(f"{elf.name} (traced): exit {box['run'].returncode}: {box['run'].stdout[-400:]}")
-    if len(result) != frames:
-        raise ReportError(f"{elf.name}: traced {len(result)} frames, expected {frames}")
     return result
 
 
-FRAME_LINE = re.compile(r"^frame (\w+) (\d+) (\d+) (\d+)$")
+FRAME_LINE = re.compile(r"^frame (\w+) (\w+) (\d+) (\d+) (\d+) (\d+)$")
 CASE_LINE = re.compile(r"^case (\w+) (\d+) (\d+) (\d+)$")
+CHAIN_PREFIX = "smooth_"
+# Traced frames: both estimators' frames TRACE_FIRST..; the chain only in float (a double chain frame
+# is millions of instructions): its time uses the CPI of the double direct pipeline at the same n.
+# The chain's traced frames are 0 and 1, the same history as in the icount run (it warm-starts).
+TRACE_ARGS = {"float": ["trace", f"first={TRACE_FIRST}", f"count={TRACE_COUNT}", "chain_first=0", f"chain_count={TRACE_COUNT}"],
+              "double": ["trace", f"first={TRACE_FIRST}", f"count={TRACE_COUNT}", "chain_count=0"]}
+CHAIN_TRACE_FIRST = 0
 
 
-def icount_frames(elf: Path) -> tuple[dict, dict]:
-    """Per case: instructions of every frame from SysTick ticks under -icount shift=0, and the stack."""
+def icount_frames(elf: Path) -> tuple[dict, dict, dict]:
+    """Per (estimator, case): every frame's instructions (SysTick ticks under -icount shift=0) and
+    iterations; per case: n, frames and the stack."""
     r = qemu("netduinoplus2", elf, extra=["-icount", "shift=0"])
     if r.returncode != 0:
         raise ReportError(f"{elf.name}: exit {r.returncode}: {r.stdout[-400:]}")
     frames: dict = collections.defaultdict(list)
+    iterations: dict = collections.defaultdict(list)
     cases = {}
     for line in r.stdout.splitlines():
         m = FRAME_LINE.match(line)
         if m:
-            if m[4] != "0":
-                raise ReportError(f"{elf.name}: frame {m[2]} of {m[1]}: status {m[4]}")
-            frames[m[1]].append(int(m[3]) * 1_000_000_000 / CPU_HZ / ICOUNT_NS_PER_INSN)
+            if m[5] != "0":
+                raise ReportError(f"{elf.name}: {m[1]} frame {m[3]} of {m[2]}: status {m[5]}")
+            frames[(m[1], m[2])].append(int(m[4]) * 1_000_000_000 / CPU_HZ / ICOUNT_NS_PER_INSN)
+            iterations[(m[1], m[2])].append(int(m[6]))
         m = CASE_LINE.match(line)
         if m:
             cases[m[1]] = {"n": int(m[2]), "frames": int(m[3]), "stack_bytes": int(m[4])}
-    return frames, cases
+    return frames, iterations, cases
 
 
 def per_frame_costs(arm: Path) -> tuple[list, dict]:
@@ -470,36 +479,65 @@ def per_frame_costs(arm: Path) -> tuple[list, dict]:
     for build in BUILDS:
         precision, opt = build.split("_")
         elf = arm / f"bench_{build}.elf"
-        counts, cases = icount_frames(elf)
-        traced = trace_frames(elf, TRACE_COUNT * len(cases))
-        for k, (case, info) in enumerate(cases.items()):
-            mine = traced[k * TRACE_COUNT:(k + 1) * TRACE_COUNT]
-            exact = [t["instructions"] for t in mine]
-            icount_same = counts[case][TRACE_FIRST:TRACE_FIRST + TRACE_COUNT]
-            insn = sum(t["instructions"] for t in mine)
-            cycles = sum(t["cycles"] for t in mine)
-            misses = sum(t["flash_miss_cycles"] for t in mine)
-            cpi = cycles / insn
-            cpi_flash = (cycles + misses) / insn
-            mean = sum(counts[case]) / len(counts[case])
-            mix = collections.Counter()
-            for t in mine:
-                mix.update(t["mix"])
-            rows.append({
-                "n": info["n"], "estimator": "direct", "precision": precision, "opt": f"-{opt}", "case": case,
-                "instructions": round(mean),
-                "instructions_min": round(min(counts[case])), "instructions_max": round(max(counts[case])),
-                "frames": len(counts[case]),
+        counts, iterations, cases = icount_frames(elf)
+        traced_list = trace_frames(elf, TRACE_ARGS[precision])
+        # the traced frames come in the bench's order: per case, its direct frames, then its chain frames
+        order = [key for key in counts if key[0] == "direct" or precision == "float"]
+        first = {key: CHAIN_TRACE_FIRST if key[0] == "chain" else TRACE_FIRST for key in order}
+        expected = [(key, k) for key in order for k in range(first[key], min(first[key] + TRACE_COUNT, len(counts[key])))]
+        if len(traced_list) != len(expected):
+            raise ReportError(f"{elf.name}: traced {len(traced_list)} frames, expected {len(expected)}")
+        traced: dict = collections.defaultdict(list)
+        for (key, k), t in zip(expected, traced_list):
+            traced[key].append((k, t))
+        cpi_direct = {}
+        for key in sorted(counts, key=lambda k: k[0] != "direct"):   # direct first: the double chain borrows its CPI
+            est, case = key
+            base_case = case[len(CHAIN_PREFIX):] if est == "chain" else case
+            n = cases[base_case]["n"]
+            mine = [t for _, t in traced.get(key, [])]
+            if mine:
+                insn = sum(t["instructions"] for t in mine)
+                cpi = sum(t["cycles"] for t in mine) / insn
+                cpi_flash = sum(t["cycles"] + t["flash_miss_cycles"] for t in mine) / insn
+                cpi_source = "traced"
+                mix = collections.Counter()
+                for t in mine:
+                    mix.update(t["mix"])
+                taken = round(100.0 * sum(t["taken_branches"] for t in mine) / insn, 1)
+                checks[f"{build} {est} {case}"] = [round(counts[key][k] - t["instructions"], 1) for k, t in traced[key]]
+            else:
+                cpi, cpi_flash = cpi_direct[n]
+                cpi_source = "not traced: the cycles per instruction of the direct pipeline at the same n and build"
+                mix, taken, insn = collections.Counter(), None, 1
+            if est == "direct":
+                cpi_direct[n] = (cpi, cpi_flash)
+            values = counts[key]
+            mean = sum(values) / len(values)
+            row = {
+                "n": n, "estimator": est, "precision": precision, "opt": f"-{opt}", "case": case,
+                "instructions": round(mean), "instructions_min": round(min(values)), "instructions_max": round(max(values)),
+                "frames": len(values),
                 "est_us_168mhz": round(mean * cpi / (CPU_HZ / 1e6), 2),
                 "est_us_168mhz_art_misses": round(mean * cpi_flash / (CPU_HZ / 1e6), 2),
-                "cycles_per_instruction": round(cpi, 3),
-                "taken_branches_percent": round(100.0 * sum(t["taken_branches"] for t in mine) / insn, 1),
-                "traced_frames": list(range(TRACE_FIRST, TRACE_FIRST + TRACE_COUNT)),
-                "traced_instructions": exact,
+                "est_us_168mhz_max": round(max(values) * cpi / (CPU_HZ / 1e6), 2),
+                "cycles_per_instruction": round(cpi, 3), "cycles_per_instruction_source": cpi_source,
+                "taken_branches_percent": taken,
+                "traced_frames": [k for k, _ in traced.get(key, [])],
+                "traced_instructions": [t["instructions"] for _, t in traced.get(key, [])],
                 "mix_percent": {c: round(100.0 * v / insn, 1) for c, v in mix.most_common()},
-                "stack_bytes": info["stack_bytes"],
-            })
-            checks[f"{build} {case}"] = [round(a - b, 1) for a, b in zip(icount_same, exact)]
+                "stack_bytes": cases[base_case]["stack_bytes"],
+            }
+            if est == "chain":
+                warm = values[1:]
+                row["iterations_mean"] = round(sum(iterations[key]) / len(iterations[key]), 2)
+                row["instructions_first_frame"] = round(values[0])
+                row["est_us_168mhz_max_warm"] = round(max(warm) * cpi / (CPU_HZ / 1e6), 2) if warm else None
+                row["input"] = ("a smooth motion made by the bench for this case's robot (embedded/bench/bench.c): "
+                                "frames in order at 100 Hz, frame 0 a cold start")
+            rows.append(row)
+    order = {"direct": 0, "chain": 1}
+    rows.sort(key=lambda r: (order.get(r["estimator"], 2), r["precision"] != "float", r["opt"] != "-Os", r["n"]))
     return rows, checks
 
 
@@ -531,8 +569,9 @@ def chain_slot(arm: Path, repo: Path) -> dict:
     if not source.exists():
         return {"present": False, "note": "core/src/ss_chain.c does not exist yet; filled when it does"}
     out = {"present": True, "flash_bytes_object": {}, "ram_bytes_object": {},
-           "note": ("sizes of ss_chain.c's own object in each core library (its libm and shared core "
-                    "functions are counted under direct); per-frame cost: needs a benchmark entry for its API")}
+           "note": ("sizes of ss_chain.c's own object in each core library (the libm and core functions it "
+                    "shares with the direct pipeline are counted under direct); per-frame cost: the per_frame "
+                    "rows with estimator chain")}
     size = tool("arm-none-eabi-size")
     for build in BUILDS:
         lib = arm / f"libss_core_{build}.a"
@@ -571,13 +610,13 @@ def main(argv: list[str]) -> int:
         t0 = time.monotonic()
         with concurrent.futures.ThreadPoolExecutor(max(1, args.jobs)) as pool:
             # the slowest first: the double build's libm comparisons
-            futures = {(b, p): pool.submit(run_test, arm, p, b) for b in reversed(TEST_BUILDS)
-                       for p in ("test_core", "test_sensors")}
+            programs = info["test_programs"]
+            futures = {(b, p): pool.submit(run_test, arm, p, b) for b in reversed(TEST_BUILDS) for p in programs}
             flash_bytes, ram_bytes, ram_detail = feature_sizes(arm)
             t_sizes = time.monotonic() - t0
             per_frame, method_check = per_frame_costs(arm)
             t_bench = time.monotonic() - t0 - t_sizes
-            tests = {b: {p: futures[(b, p)].result() for p in ("test_core", "test_sensors")} for b in TEST_BUILDS}
+            tests = {b: {p: futures[(b, p)].result() for p in programs} for b in TEST_BUILDS}
         print(f"report.py: feature images {t_sizes:.0f} s, benchmark {t_bench:.0f} s, "
               f"all with the target tests {time.monotonic() - t0:.0f} s")
         node = avr_node(avr)
@@ -598,11 +637,20 @@ def main(argv: list[str]) -> int:
             problems.append(f"icount and trace disagree for {key}: {diffs} instructions")
     targets = []
     for row in per_frame:
+        if row["n"] == 20 and row["precision"] == "float" and row["estimator"] == "chain":
+            value = [row["est_us_168mhz"], row["est_us_168mhz_max_warm"]]
+            met = all(v is not None and v < TARGET_CHAIN_N20_FLOAT_US for v in value)
+            targets.append({"what": f"chain, n = 20, float {row['opt']}: estimated us per frame at 168 MHz "
+                                    "(mean, and the slowest warm-started frame)",
+                            "limit": TARGET_CHAIN_N20_FLOAT_US, "value": value, "met": met,
+                            "fatal": CHAIN_TARGET_FATAL})
+            if not met and CHAIN_TARGET_FATAL:
+                problems.append(f"target missed: {targets[-1]}")
         if row["n"] == 20 and row["precision"] == "float" and row["estimator"] == "direct":
             met = row["instructions"] <= TARGET_DIRECT_N20_FLOAT and row["instructions_max"] <= TARGET_DIRECT_N20_FLOAT
             targets.append({"what": f"direct, n = 20, float {row['opt']}: instructions per frame (mean and max)",
                             "limit": TARGET_DIRECT_N20_FLOAT, "value": [row["instructions"], row["instructions_max"]],
-                            "met": met})
+                            "met": met, "fatal": True})
             if not met:
                 problems.append(f"target missed: {targets[-1]}")
     hil_path = build_dir / "hil.json"
@@ -623,8 +671,12 @@ def main(argv: list[str]) -> int:
             "instructions": ("mean over every frame of the case: SysTick ticks (168 MHz CPU clock) around "
                              "ss_shape_from_euler under qemu-system-arm -M netduinoplus2 -icount shift=0 "
                              "(one instruction per virtual ns), x 1e9 / 168e6; includes the two marker calls"),
-            "traced_instructions": (f"exact count of frames {TRACE_FIRST}..{TRACE_FIRST + TRACE_COUNT - 1} from "
-                                    "QEMU's per-instruction log (-singlestep -d exec,nochain)"),
+            "traced_instructions": (f"exact count of frames {TRACE_FIRST}..{TRACE_FIRST + TRACE_COUNT - 1} (chain: "
+                                    f"{CHAIN_TRACE_FIRST}..{CHAIN_TRACE_FIRST + TRACE_COUNT - 1}, float builds only) "
+                                    "from QEMU's per-instruction log (-singlestep -d exec,nochain)"),
+            "chain_input": ("the chain estimator warm-starts from the previous frame, so it runs on a smooth motion "
+                            "(every joint axis a 30 deg sine at 0.1..0.4 Hz, 50 frames at 100 Hz) made on the target "
+                            "for each case's robot, not on the unrelated testdata frames"),
             "icount_minus_trace": method_check,
             "cycles": ("traced instructions x Cortex-M4 cycle counts (TRM r0p1 Table 3-1 and 3.3.2, FPU Table 7-1): "
                        "ALU, MUL, UMULL 1; MLA 2; SDIV/UDIV 7 (2..12); LDR 2, 1 after a load; STR 1 (immediate "
@@ -660,7 +712,7 @@ def print_summary(r: dict, path: Path) -> None:
     print("flash / RAM bytes (float -O2):", ", ".join(
         f"{f} {r['flash_bytes'][f]['float_O2']} / {r['ram_bytes'][f]['float_O2']}" for f in FEATURES))
     for row in r["per_frame"]:
-        print(f"  n={row['n']:2d} {row['precision']:6s} {row['opt']}: {row['instructions']:8d} instructions "
+        print(f"  {row['estimator']:6s} n={row['n']:2d} {row['precision']:6s} {row['opt']}: {row['instructions']:8d} instructions "
               f"({row['instructions_min']}..{row['instructions_max']}), CPI {row['cycles_per_instruction']}, "
               f"{row['est_us_168mhz']} us at 168 MHz ({row['est_us_168mhz_art_misses']} with ART misses)")
     v = r["vectors"]
@@ -668,7 +720,8 @@ def print_summary(r: dict, path: Path) -> None:
     node = r["node_firmware"]
     print(f"node firmware (AT90CAN128): {node['flash_bytes']} bytes flash, {node['ram_bytes_static']} bytes static RAM")
     for t in r["targets"]:
-        print(f"target {'met' if t['met'] else 'MISSED'}: {t['what']}: {t['value']} <= {t['limit']}")
+        verdict = "met" if t["met"] else "MISSED" if t["fatal"] else "missed (reported only)"
+        print(f"target {verdict}: {t['what']}: {t['value']} <= {t['limit']}")
 
 
 if __name__ == "__main__":
