@@ -10,9 +10,10 @@ environment. It
      semihosting) in every target build, and collects passed/failed and the largest errors;
   2. reads the feature images' linker maps (flash and static RAM of the direct pipeline, the
      WT901 and CAN codecs, per library) and runs them for their caller-owned state and stack;
-  3. counts the instructions of one frame at n = 4, 10, 20 (benchmark image, netduinoplus2):
-     over every frame with -icount shift=0 and SysTick, and exactly over two frames per case
-     with QEMU's per-instruction execution log, whose instruction mix gives the cycle estimate;
+  3. counts the instructions of one frame at n = 4, 10, 20 (benchmark image, netduinoplus2), for
+     the direct pipeline and, once core/src/ss_chain.c exists, the chain estimator: over every
+     frame with -icount shift=0 and SysTick, and exactly over two frames per case with QEMU's
+     per-instruction execution log, whose instruction mix gives the cycle estimate;
   4. reads the node firmware's (AT90CAN128) and the HIL firmware's sizes;
   5. merges build/embedded/hil.json if the HIL test wrote one, checks the targets, prints a
      summary and exits 1 if a test failed or a target was missed.
@@ -443,6 +444,7 @@ def trace_frames(elf: Path, args: list[str]) -> list[dict]:
 FRAME_LINE = re.compile(r"^frame (\w+) (\w+) (\d+) (\d+) (\d+) (\d+)$")
 CASE_LINE = re.compile(r"^case (\w+) (\d+) (\d+) (\d+)$")
 CHAIN_PREFIX = "smooth_"
+CHAIN_STATE_BYTES: dict = {}  # bench image -> sizeof(ss_chain) + sizeof(ss_chain_health), printed by the bench
 # Traced frames: both estimators' frames TRACE_FIRST..; the chain only in float (a double chain frame
 # is millions of instructions): its time uses the CPI of the double direct pipeline at the same n.
 # The chain's traced frames are 0 and 1, the same history as in the icount run (it warm-starts).
@@ -470,6 +472,9 @@ def icount_frames(elf: Path) -> tuple[dict, dict, dict]:
         m = CASE_LINE.match(line)
         if m:
             cases[m[1]] = {"n": int(m[2]), "frames": int(m[3]), "stack_bytes": int(m[4])}
+        m = re.match(r"^chain_state (\d+)$", line)
+        if m:
+            CHAIN_STATE_BYTES[elf.name] = int(m[1])
     return frames, iterations, cases
 
 
@@ -569,9 +574,10 @@ def chain_slot(arm: Path, repo: Path) -> dict:
     if not source.exists():
         return {"present": False, "note": "core/src/ss_chain.c does not exist yet; filled when it does"}
     out = {"present": True, "flash_bytes_object": {}, "ram_bytes_object": {},
-           "note": ("sizes of ss_chain.c's own object in each core library (the libm and core functions it "
-                    "shares with the direct pipeline are counted under direct); per-frame cost: the per_frame "
-                    "rows with estimator chain")}
+           "note": ("flash and static RAM: ss_chain.c's own object in each core library (the libm and core "
+                    "functions it shares with the direct pipeline are counted under direct); ram_bytes_state: "
+                    "the caller-owned ss_chain and ss_chain_health (SS_MAX_MODULES 64); per-frame cost: the "
+                    "per_frame rows with estimator chain")}
     size = tool("arm-none-eabi-size")
     for build in BUILDS:
         lib = arm / f"libss_core_{build}.a"
@@ -591,6 +597,7 @@ def chain_slot(arm: Path, repo: Path) -> dict:
                     ram += int(parts[1])
         out["flash_bytes_object"][build] = flash
         out["ram_bytes_object"][build] = ram
+        out.setdefault("ram_bytes_state", {})[build] = CHAIN_STATE_BYTES.get(f"bench_{build}.elf")
     return out
 
 
@@ -626,7 +633,8 @@ def main(argv: list[str]) -> int:
         print(f"embedded/report.py: {e}", file=sys.stderr)
         return 1
     flash_bytes["chain"] = chain["flash_bytes_object"] if chain["present"] else None
-    ram_bytes["chain"] = chain["ram_bytes_object"] if chain["present"] else None
+    ram_bytes["chain"] = ({b: chain["ram_bytes_object"][b] + (chain["ram_bytes_state"][b] or 0) for b in BUILDS}
+                          if chain["present"] else None)
     vectors = vectors_summary(tests)
     for build, programs in tests.items():
         for program, res in programs.items():

@@ -25,6 +25,7 @@
  *   frame ESTIMATOR CASE INDEX TICKS STATUS ITERATIONS   (direct: case = the testdata case, 0 iterations;
  *                                                         chain: case = smooth_ + the case)
  *   case CASE MODULES FRAMES STACK_BYTES                 (the deepest stack of either estimator)
+ *   chain_state BYTES                                    (sizeof(ss_chain) + sizeof(ss_chain_health), with a chain)
  * Exit code 0 when every frame returned SS_OK.
  */
 #include "cases.h"
@@ -192,6 +193,11 @@ int main(void) {
     o.count = option(cmdline, "count", 1000000ul);
     o.probe = !has_word(cmdline, "trace");
     ss_target_systick_start();
+#ifdef SS_HAVE_CHAIN
+    ss_target_print("chain_state ");
+    ss_target_print_uint((unsigned long)(sizeof g_chain + sizeof g_health));
+    ss_target_print("\n");
+#endif
     for (i = 0; i < bench_case_count; ++i) {
         const bench_case *c = &bench_cases[i];
         unsigned long values[3];
