@@ -5,15 +5,17 @@
 # over the 3 s, free motion with a 1 s reference stretch, free motion alone); compute the shape
 # with each calibration file; print G's mean absolute error per axis over the motion against the
 # truth, and against an aligned robot (the true mountings) on the same data. SEEDS="1 2 3" to vary;
-# ROBOT=examples/calibration/robot-30deg.toml for the same robot with joints of +-30 deg.
+# ROBOT=examples/calibration/robot-30deg.toml for the same robot with joints of +-30 deg;
+# ESTIMATOR=chain for the shapes computed by the chain estimator (docs/estimators.md) instead of direct.
 # Writes build/calibration/NAME/seed-N/ under the repository (NAME: the robot file's).
 set -eu
 cd "$(dirname "$0")/../.."
 BIN=${BIN:-.venv/bin}
 SEEDS=${SEEDS:-"1 2 3 4 5"}
+ESTIMATOR=${ESTIMATOR:-direct}
 HERE=examples/calibration
 ROBOT=${ROBOT:-$HERE/robot.toml}
-TOP=build/calibration/$(basename "$ROBOT" .toml)
+TOP=build/calibration/$(basename "$ROBOT" .toml)-$ESTIMATOR
 for SEED in $SEEDS; do
     OUT=$TOP/seed-$SEED
     rm -rf "$OUT"
@@ -28,11 +30,11 @@ for SEED in $SEEDS; do
     "$BIN/snakesense" calibrate "$ROBOT" --input "$OUT/angles.csv" --method motion --window 3: \
         -o "$OUT/motion.toml" > "$OUT/motion.txt" 2>&1 || true
     "$BIN/python" $HERE/table.py aligned "$ROBOT" $HERE/profile.toml "$SEED" "$OUT/aligned.toml"
-    "$BIN/snakesense" shape "$ROBOT" "$OUT/angles.csv" -o "$OUT/shape-none.csv" --quiet
+    "$BIN/snakesense" shape "$ROBOT" "$OUT/angles.csv" -o "$OUT/shape-none.csv" --estimator "$ESTIMATOR" --quiet
     for CAL in aligned reference motion-reference motion; do
         [ -f "$OUT/$CAL.toml" ] || continue
         "$BIN/snakesense" shape "$ROBOT" "$OUT/angles.csv" --calibration "$OUT/$CAL.toml" \
-            -o "$OUT/shape-$CAL.csv" --quiet
+            --estimator "$ESTIMATOR" -o "$OUT/shape-$CAL.csv" --quiet
     done
 done
 "$BIN/python" $HERE/table.py table "$TOP" $SEEDS

@@ -33,8 +33,9 @@ def aligned(robot_path: str, profile_path: str, seed: str, out: str) -> None:
 
 def g_columns(path: Path) -> tuple[np.ndarray, np.ndarray]:
     header = path.open().readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1)
-    return data[:, 0], data[:, [header.index(f"g_{a}_mm") for a in "xyz"]]
+    columns = [header.index(name) for name in ("t_s", "g_x_mm", "g_y_mm", "g_z_mm")]  # by name: other columns
+    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=columns)              # (the chain's) may be text
+    return data[:, 0], data[:, 1:]
 
 
 def table(directory: str, seeds: list[str]) -> None:
