@@ -21,24 +21,39 @@
 
 #include "snakesense/ss_shape.h"
 
-/* Items (sensors or joints) per block: bounds the stack, about 60 ss_real per item (measured with
- * -fstack-usage: 1.1 KB for the float build on a Cortex-M4F, where the code before the pipeline
- * took 0.35 KB; 12 KB for the double build, plus 9 KB of staging in ss_pipeline_run). */
+/* x86-64 with GCC or Clang: AVX2 and AVX-512 variants too, picked with the CPU's cpuid bits. */
+#if !defined(SS_USE_FLOAT) && !defined(SS_NO_SIMD_DISPATCH) && defined(__x86_64__) && \
+    (defined(__GNUC__) || defined(__clang__))
+#define SS_PIPELINE_X86 1
+#else
+#define SS_PIPELINE_X86 0
+#endif
+
+/* Items (sensors or joints) per block: bounds the stack, about 60 ss_real per item. Measured with
+ * -fstack-usage and by make embedded (stack painting on the Cortex-M4F): float (blocks of 4)
+ * 1.1 KB there, where the code before the pipeline took 0.4 KB; x86 (blocks of 32) 12 KB plus
+ * 9 KB of staging in ss_pipeline_run. Double elsewhere (AArch64, or software double on a
+ * microcontroller) takes blocks of 8: the portable variant gains little from longer ones. */
 #ifndef SS_PIPELINE_BLOCK
-#ifdef SS_USE_FLOAT
+#if SS_PIPELINE_X86
+#define SS_PIPELINE_BLOCK 32
+#elif defined(SS_USE_FLOAT)
 #define SS_PIPELINE_BLOCK 4
 #else
-#define SS_PIPELINE_BLOCK 32
+#define SS_PIPELINE_BLOCK 8
 #endif
 #endif
 
-/* The vector loops run over multiples of this many items (the widest vector: AVX-512, 8 doubles);
- * the float build is for microcontrollers without vector units: no padding there. */
+/* The vector loops run over multiples of this many items: the widest vector of the variants
+ * compiled (AVX-512: 8 doubles; 2 for the portable variant's SSE2 or NEON); the float build is
+ * for microcontrollers without vector units: no padding there. */
 #ifndef SS_PIPELINE_LANES
-#ifdef SS_USE_FLOAT
+#if SS_PIPELINE_X86
+#define SS_PIPELINE_LANES 8
+#elif defined(SS_USE_FLOAT)
 #define SS_PIPELINE_LANES 1
 #else
-#define SS_PIPELINE_LANES 8
+#define SS_PIPELINE_LANES 2
 #endif
 #endif
 #if SS_PIPELINE_BLOCK % SS_PIPELINE_LANES != 0
@@ -51,14 +66,6 @@ typedef enum {
     SS_PIPELINE_MATRIX = 2,     /* [frames][n+1][9] world_from_sensor, row-major */
     SS_PIPELINE_JOINTS = 3      /* [frames][n][2] theta_x, theta_y, degrees (forward kinematics) */
 } ss_pipeline_input;
-
-/* x86-64 with GCC or Clang: AVX2 and AVX-512 variants too, picked with the CPU's cpuid bits. */
-#if !defined(SS_USE_FLOAT) && !defined(SS_NO_SIMD_DISPATCH) && defined(__x86_64__) && \
-    (defined(__GNUC__) || defined(__clang__))
-#define SS_PIPELINE_X86 1
-#else
-#define SS_PIPELINE_X86 0
-#endif
 
 /* Which compiled variant runs the stages. */
 typedef enum {

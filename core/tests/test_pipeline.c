@@ -298,12 +298,15 @@ int main(void) {
         check_bad_frame(20, (ss_pipeline_input)kind, 40, 17);
         check_bad_frame(40, (ss_pipeline_input)kind, 40, 17);
     }
+#if SS_PIPELINE_X86
     /* Batches whose outputs exceed SS_PIPELINE_STREAM_BYTES leave through non-temporal stores
-     * in the x86 variants (4 MB: 2000 frames of 20 modules are 6 MB): same results. */
+     * in the x86 variants (4 MB: 2000 frames of 20 modules are 6 MB): same results. Only there:
+     * these cases take 14 MB, more than the emulated microcontroller's 4 MB (docs/embedded.md). */
     for (kind = 0; kind < 4; ++kind) {
         check_case(20, SS_JOINT_ORDER_YX, kind == 1, (ss_pipeline_input)kind, 2000, kind == 2);
         check_bad_frame(20, (ss_pipeline_input)kind, 2000, 1501);
     }
+#endif
     check(ss_pipeline_variant_available(SS_PIPELINE_PORTABLE) && ss_pipeline_variant_available(SS_PIPELINE_AUTO),
           "the portable variant is always there");
     check(strcmp(ss_shape_simd(), g_variant_name[ss_pipeline_best_variant()]) == 0,
