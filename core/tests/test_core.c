@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "snakesense/snakesense.h"
+#include "buffers.h"
 #include "check.h"
 #include "vectors.h"
 
@@ -130,27 +131,6 @@ static void to_d(const ss_real *in, double *out, int count) {
 static void to_real(const double *in, ss_real *out, int count) {
     int k;
     for (k = 0; k < count; ++k) out[k] = (ss_real)in[k];
-}
-
-/* splitmix64: a seeded, portable generator for the randomised checks. */
-static uint64_t g_rng = 0x5eed5eed5eedULL;
-
-static uint64_t next_u64(void) {
-    uint64_t z = (g_rng += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-static double uniform(double lo, double hi) { return lo + (hi - lo) * ((double)(next_u64() >> 11) * 0x1.0p-53); }
-
-static void *xmalloc(size_t bytes) {
-    void *p = malloc(bytes ? bytes : 1);
-    if (p == NULL) {
-        fprintf(stderr, "out of memory\n");
-        exit(2);
-    }
-    return p;
 }
 
 /* ------------------------------------------------------------------ tolerances */
@@ -450,56 +430,6 @@ done:
     if (has_quat) vec_csv_free(&quat);
     if (!ok) case_free(c);
     return ok ? 0 : -1;
-}
-
-/* Output buffers for T frames, filled with NaN before each run so that anything left unwritten fails. */
-typedef struct {
-    int n, frames;
-    ss_real *joint, *twist, *xyz, *matrix, *rpy;
-} outputs;
-
-static void outputs_alloc(outputs *o, int n, int frames) {
-    const size_t t = (size_t)frames, b = (size_t)n + 1;
-    o->n = n;
-    o->frames = frames;
-    o->joint = (ss_real *)xmalloc(sizeof(ss_real) * t * (size_t)n * 2);
-    o->twist = (ss_real *)xmalloc(sizeof(ss_real) * t * (size_t)n);
-    o->xyz = (ss_real *)xmalloc(sizeof(ss_real) * t * b * 3);
-    o->matrix = (ss_real *)xmalloc(sizeof(ss_real) * t * b * 9);
-    o->rpy = (ss_real *)xmalloc(sizeof(ss_real) * t * b * 3);
-}
-
-static void fill_nan(ss_real *p, size_t count) {
-    size_t k;
-    for (k = 0; k < count; ++k) p[k] = (ss_real)NAN;
-}
-
-static void outputs_clear(outputs *o) {
-    const size_t t = (size_t)o->frames, n = (size_t)o->n, b = n + 1;
-    fill_nan(o->joint, t * n * 2);
-    fill_nan(o->twist, t * n);
-    fill_nan(o->xyz, t * b * 3);
-    fill_nan(o->matrix, t * b * 9);
-    fill_nan(o->rpy, t * b * 3);
-}
-
-static void outputs_free(outputs *o) {
-    free(o->joint);
-    free(o->twist);
-    free(o->xyz);
-    free(o->matrix);
-    free(o->rpy);
-}
-
-static ss_shape shape_at(const outputs *o, int frame) {
-    const size_t f = (size_t)frame, n = (size_t)o->n, b = n + 1;
-    ss_shape s;
-    s.joint_deg = o->joint + f * n * 2;
-    s.twist_deg = o->twist + f * n;
-    s.xyz_mm = o->xyz + f * b * 3;
-    s.matrix = o->matrix + f * b * 9;
-    s.rpy_deg = o->rpy + f * b * 3;
-    return s;
 }
 
 /*
@@ -1384,6 +1314,37 @@ static void test_atan2(void) {
         check_worst(label, &w[k], 1e-15);
         printf("info [%s] ss_atan2 %-38s max error %.3g rad\n", BUILD_NAME, what[k], w[k].max);
     }
+    { /* three at once with one shared division (ss_atan2_3, what the pipeline uses) */
+        worst w3[3];
+        static const char *const what3[3] = {"uniform in [-1, 1]^2", "magnitudes 2^-400..2^400", "zeros, tiny, one of each"};
+        for (k = 0; k < 3; ++k) worst_init(&w3[k]);
+        for (i = 0; i < 3000000; ++i) {
+            const int kind = (int)(i % 3);
+            double y[3], x[3], r[3];
+            int j;
+            for (j = 0; j < 3; ++j) {
+                if (kind == 0) y[j] = uniform(-1, 1), x[j] = uniform(-1, 1);
+                if (kind == 1) y[j] = random_sign() * ldexp(uniform(0.5, 1), (int)uniform(-400, 401)),
+                               x[j] = random_sign() * ldexp(uniform(0.5, 1), (int)uniform(-400, 401));
+                if (kind == 2) {
+                    const int pick = (int)(next_u64() % 4);
+                    y[j] = pick == 0 ? 0.0 : pick == 1 ? 1e-320 : uniform(-1, 1);
+                    x[j] = pick == 0 ? (next_u64() & 1 ? -0.0 : 0.0) : uniform(-1, 1);
+                }
+            }
+            ss_atan2_3(y, x, r);
+            for (j = 0; j < 3; ++j) {
+                const double want = atan2(y[j], x[j]), err = fabs(r[j] - want);
+                worst_add(&w3[kind], r[j] == want ? 0.0 : err, (int)i, j);
+            }
+        }
+        for (k = 0; k < 3; ++k) {
+            char label[128];
+            snprintf(label, sizeof label, "ss_atan2_3 vs libm atan2, %s (radians)", what3[k]);
+            check_worst(label, &w3[k], 1e-15);
+            printf("info [%s] ss_atan2_3 %-36s max error %.3g rad\n", BUILD_NAME, what3[k], w3[k].max);
+        }
+    }
 }
 
 /* sin and cos of deg, nearly exact: reduce exactly in degrees, then long double. */
@@ -1402,8 +1363,24 @@ static double sincos_error(double deg) {
     return fmax(fabs(s - ts), fabs(c - tc));
 }
 
+/* The kernel as first written, with a long conversion for the quadrant: ss_sincos_deg must match it bit for bit. */
+static void sincos_first_version(double deg, double *s, double *c) {
+    static const double sc[6] = {1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
+                                 -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1};
+    static const double cc[6] = {-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
+                                 2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2};
+    const long k = (long)(deg * (1.0 / 90.0) + copysign(0.5, deg));
+    const double r = deg - 90.0 * (double)k, x = r * 0.017453292519943295769236907684886, z = x * x;
+    const double sr = x + x * z * (((((sc[0] * z + sc[1]) * z + sc[2]) * z + sc[3]) * z + sc[4]) * z + sc[5]);
+    const double cr = 1.0 - 0.5 * z + z * z * (((((cc[0] * z + cc[1]) * z + cc[2]) * z + cc[3]) * z + cc[4]) * z + cc[5]);
+    const int odd = (int)(k & 1);
+    const double sign_s = 1.0 - (double)(k & 2), sign_c = 1.0 - (double)((k + 1) & 2);
+    *s = sign_s * (odd ? cr : sr);
+    *c = sign_c * (odd ? sr : cr);
+}
+
 static void test_sincos(void) {
-    long i;
+    long i, differ = 0;
     int k, exact = 1;
     worst w[6];
     static const char *const what[6] = {"uniform |deg| <= 720", "near multiples of 45", "tiny and subnormal",
@@ -1441,6 +1418,16 @@ static void test_sincos(void) {
         printf("info [%s] ss_sincos_deg %-26s max error %.3g\n", BUILD_NAME, what[k], w[k].max);
     }
     check(exact, "ss_sincos_deg: multiples of 90 deg give exact zeros and ones");
+    for (i = 0; i < 3000000; ++i) { /* the vectorisable rewrite rounds the quadrant exactly as before */
+        double deg = i % 3 == 0 ? uniform(-1e6, 1e6) : i % 3 == 1 ? uniform(-720, 720) : 45.0 * (double)(long)uniform(-40, 41);
+        double s, c, s0, c0;
+        if (i % 5 == 0) deg = nextafter(deg, i % 2 ? 1e9 : -1e9);
+        ss_sincos_deg(deg, &s, &c);
+        sincos_first_version(deg, &s0, &c0);
+        differ += memcmp(&s, &s0, sizeof s) != 0 || memcmp(&c, &c0, sizeof c) != 0;
+    }
+    check(differ == 0, "ss_sincos_deg bit-identical to its first version (long-converted quadrant): %ld of 3000000 differ",
+          differ);
 }
 #endif
 

@@ -20,6 +20,16 @@ from .parts import (DEFAULT_JOINT_EFFORT_NM, DEFAULT_JOINT_VELOCITY_DEG_S, JOINT
 from .urdf import urdf_from_robot
 
 
+def _view(index: int) -> property:
+    """Shape's numpy view number `index` (0: the whole buffer), made on first use and kept."""
+
+    def get(self: "Shape") -> np.ndarray:
+        view = self._views[index]
+        return self._make_view(index) if view is None else view
+
+    return property(get)
+
+
 class Shape:
     """Results of the pipeline for one frame or T frames, as numpy views of one buffer.
 
@@ -33,25 +43,39 @@ class Shape:
     rpy_deg        (T, n+1, 3)     body orientations as ZYX Euler roll, pitch, yaw, degrees
     """
 
-    __slots__ = ("_storage", "buffer", "frames", "modules", "joint_deg", "twist_deg", "xyz_mm", "p0_from_body", "rpy_deg")
+    __slots__ = ("_storage", "_views", "frames", "modules")
 
     def __init__(self, modules: int, frames: int | None = None):
-        n, b = modules, modules + 1
         t = 1 if frames is None else int(frames)
         if t < 0:
             raise ValueError(f"frames must be >= 0, got {frames}")
-        lead = () if frames is None else (t,)
-        self.modules = n
+        self.modules = modules
         self.frames = frames
-        self._storage = _core.ShapeBuffer(n, -1 if frames is None else t)
-        self.buffer = self._storage.array
-        sizes = [2 * n, n, 3 * b, 9 * b, 3 * b]
-        shapes = [(n, 2), (n,), (b, 3), (b, 3, 3), (b, 3)]
-        views, start = [], 0
-        for size, shape in zip(sizes, shapes):
-            views.append(self.buffer[start : start + t * size].reshape(lead + shape))
-            start += t * size
-        self.joint_deg, self.twist_deg, self.xyz_mm, self.p0_from_body, self.rpy_deg = views
+        self._storage = _core.ShapeBuffer(modules, -1 if frames is None else t)
+        # The numpy views are made on first use: one costs about half a 20-module frame in C,
+        # so robot.shape(e) and empty_shape() leave them to their readers.
+        self._views: list[np.ndarray | None] = [None] * 6
+
+    def _make_view(self, index: int) -> np.ndarray:
+        views = self._views
+        if views[0] is None:
+            views[0] = self._storage.array
+        if index:
+            n, b = self.modules, self.modules + 1
+            t = 1 if self.frames is None else self.frames
+            sizes = [2 * n, n, 3 * b, 9 * b, 3 * b]
+            shapes = [(n, 2), (n,), (b, 3), (b, 3, 3), (b, 3)]
+            start = t * sum(sizes[: index - 1])  # the sections before this one, T frames each
+            lead = () if self.frames is None else (t,)
+            views[index] = views[0][start : start + t * sizes[index - 1]].reshape(lead + shapes[index - 1])
+        return views[index]
+
+    buffer = _view(0)
+    joint_deg = _view(1)
+    twist_deg = _view(2)
+    xyz_mm = _view(3)
+    p0_from_body = _view(4)
+    rpy_deg = _view(5)
 
     # Convenience views of platforms P1..Pn and of G.
     @property
@@ -228,6 +252,13 @@ class Robot:
                 return out
             except (TypeError, AttributeError):
                 pass  # not a float64 array or not a Shape: convert or explain below
+        elif type(euler_deg) is np.ndarray and euler_deg.ndim == 2:  # one frame, allocating: as directly
+            out = Shape(self.modules)
+            try:
+                self._kin.shape_euler(euler_deg, out._storage, threads)
+                return out
+            except TypeError:
+                out = None  # not float64 or not contiguous: convert below
         return self._run(self._kin.shape_euler, euler_deg, 2, out, threads)
 
     def shape_from_quaternion(self, wxyz: Any, out: Shape | None = None, threads: int = 0) -> Shape:
