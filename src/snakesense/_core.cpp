@@ -553,14 +553,16 @@ NB_MODULE(_core, m) {
         .def("estimate_matrix", [](ChainEstimator &c, nb::handle in, ShapeBuffer &out, nb::object health) { return c.estimate(Input::matrix, InArray(in), out, health); },
              nb::arg("world_from_sensor"), nb::arg("out"), nb::arg("health") = nb::none())
         .def("reset", [](ChainEstimator &c) { ss_chain_reset(&c.chain); })
-        .def("set_state", &ChainEstimator::set_state, nb::arg("world_from_p0"), nb::arg("joint_deg"))
+        .def("set_state", [](ChainEstimator &c, nb::handle p0, nb::handle joints) { c.set_state(InArray(p0), InArray(joints)); },
+             nb::arg("world_from_p0"), nb::arg("joint_deg"))
         .def("set_sensor_accuracy", &ChainEstimator::set_sensor_accuracy, nb::arg("sensor"), nb::arg("tilt_accuracy_deg"),
              nb::arg("heading_accuracy_deg"))
         .def("set_sensors_used", &ChainEstimator::set_sensors_used, nb::arg("used").none())
         .def_prop_ro("used", [](nb::handle self) { return nb::cast<ChainEstimator &>(self).used_flags(self); })
         .def_prop_ro("started", [](const ChainEstimator &c) { return c.chain.started != 0; })
-        .def("residuals", &ChainEstimator::residuals, nb::arg("world_from_platform"), nb::arg("world_from_p0"),
-             nb::arg("joint_deg"));
+        .def("residuals", [](ChainEstimator &c, nb::handle platforms, nb::handle p0, nb::handle joints) {
+                 return c.residuals(InArray(platforms), InArray(p0), InArray(joints));
+             }, nb::arg("world_from_platform"), nb::arg("world_from_p0"), nb::arg("joint_deg"));
 
     m.def("format_rows", &format_rows, nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"));
     m.def("matrix_from_euler_deg", [](std::array<double, 3> rpy) {
