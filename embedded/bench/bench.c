@@ -37,7 +37,8 @@
 #define SMOOTH_MAX_MODULES 20
 static ss_chain g_chain;
 static ss_chain_health g_health;
-static ss_real g_smooth_euler_deg[SMOOTH_FRAMES][(SMOOTH_MAX_MODULES + 1) * 3];
+/* [SMOOTH_FRAMES][n+1][3] for the case's n: frames packed as run_frames reads them */
+static ss_real g_smooth_euler_deg[SMOOTH_FRAMES * (SMOOTH_MAX_MODULES + 1) * 3];
 #endif
 
 __attribute__((noinline)) void bench_frame_begin(void) { __asm volatile("" ::: "memory"); }
@@ -162,6 +163,7 @@ static int make_smooth_motion(int n, int frames) {
     for (f = 0; f < frames && f < SMOOTH_FRAMES; ++f) {
         const ss_real t_s = (ss_real)f / (ss_real)100;
         ss_real base_rpy[3], base[9];
+        ss_real *euler = g_smooth_euler_deg + (size_t)f * 3u * (size_t)(n + 1);
         for (j = 0; j < n; ++j)
             for (a = 0; a < 2; ++a) { /* 30 deg at 0.1..0.4 Hz, a phase of its own per axis */
                 const int axis = 2 * j + a;
@@ -173,11 +175,11 @@ static int make_smooth_motion(int n, int frames) {
         base_rpy[1] = (ss_real)-10;
         base_rpy[2] = (ss_real)30 + (ss_real)20 * t_s;
         ss_matrix_from_euler_deg(base_rpy, base);
-        for (k = 0; k < 3; ++k) g_smooth_euler_deg[f][k] = base_rpy[k];
+        for (k = 0; k < 3; ++k) euler[k] = base_rpy[k];
         for (j = 0; j < n; ++j) { /* platforms P1..Pn: world_from_Pj = world_from_P0 * p0_from_Pj */
             ss_real world[9];
             ss_matrix_multiply(base, matrix[j], world);
-            ss_euler_deg_from_matrix(world, &g_smooth_euler_deg[f][3 * (j + 1)]);
+            ss_euler_deg_from_matrix(world, &euler[3 * (j + 1)]);
         }
     }
     return 0;
@@ -223,7 +225,7 @@ int main(void) {
                 ss_target_print("\n");
                 return 1;
             }
-            failed += run_frames(CHAIN, c->name, &g_smooth_euler_deg[0][0], SMOOTH_FRAMES,
+            failed += run_frames(CHAIN, c->name, g_smooth_euler_deg, SMOOTH_FRAMES,
                                  3u * (size_t)(c->modules + 1), &chain_options);
             o.stack_bytes = chain_options.stack_bytes;
         }
