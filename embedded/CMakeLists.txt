@@ -23,9 +23,17 @@ set(SS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-convers
 # The core in one precision (float: -DSS_USE_FLOAT, the FPU; double: software) and one -O level.
 # -fno-math-errno: the core never reads errno, and without it sqrtf is VSQRT.F32 plus a call into
 # newlib's errno-setting sqrtf for negative arguments (pulling newlib's reentrancy data into RAM).
+# MAX_MODULES m: built for robots of at most m modules (SS_MAX_MODULES; default 64), named ..._max<m>.
 function(ss_core_variant precision opt)
+  cmake_parse_arguments(V "" "MAX_MODULES" "" ${ARGN})
   set(lib ss_core_${precision}_${opt})
+  if(V_MAX_MODULES)
+    set(lib ${lib}_max${V_MAX_MODULES})
+  endif()
   add_library(${lib} STATIC ${SS_CORE_SOURCES})
+  if(V_MAX_MODULES)
+    target_compile_definitions(${lib} PUBLIC SS_MAX_MODULES=${V_MAX_MODULES})
+  endif()
   target_include_directories(${lib} PUBLIC "${SS_REPO}/core/include")
   set_target_properties(${lib} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
   target_compile_options(${lib} PRIVATE -${opt} -fno-math-errno ${SS_WARNINGS})
@@ -43,15 +51,18 @@ set_source_files_properties("${SS_TARGET_DIR}/startup.c" PROPERTIES COMPILE_OPTI
 # A program for one machine (stm32f405: QEMU netduinoplus2; mps2-an386) on one core variant,
 # linked against newlib-nano without stdio. STDIO: the test programs, linked against full newlib
 # (its printf and scanf have %zu and %lf, which nano's lack) with stdio, files and heap through
-# semihosting (librdimon).
+# semihosting (librdimon). CORE: another core library than ss_core_<precision>_<opt>.
 function(ss_target_program name machine precision opt)
-  cmake_parse_arguments(P "STDIO" "" "SOURCES;DEFINES;INCLUDES" ${ARGN})
+  cmake_parse_arguments(P "STDIO" "CORE" "SOURCES;DEFINES;INCLUDES" ${ARGN})
+  if(NOT P_CORE)
+    set(P_CORE ss_core_${precision}_${opt})
+  endif()
   add_executable(${name} ${P_SOURCES} "${SS_TARGET_DIR}/startup.c")
   set_target_properties(${name} PROPERTIES SUFFIX ".elf" C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
   target_include_directories(${name} PRIVATE "${SS_TARGET_DIR}" ${P_INCLUDES})
   target_compile_options(${name} PRIVATE -${opt} -Wall -Wextra)
   target_compile_definitions(${name} PRIVATE ${P_DEFINES})
-  target_link_libraries(${name} PRIVATE ss_core_${precision}_${opt} m)
+  target_link_libraries(${name} PRIVATE ${P_CORE} m)
   target_link_options(${name} PRIVATE "-T${SS_TARGET_DIR}/${machine}.ld" "-L${SS_TARGET_DIR}"
                       "-Wl,-Map=${CMAKE_CURRENT_BINARY_DIR}/${name}.map")
   set_property(TARGET ${name} APPEND PROPERTY LINK_DEPENDS "${SS_TARGET_DIR}/${machine}.ld" "${SS_TARGET_DIR}/sections.ld")
@@ -118,6 +129,13 @@ foreach(build ${SS_BUILDS})
     SOURCES hil/firmware.c DEFINES "SS_HIL_BUILD=\"snakesense ${precision} -${opt}\"")
   ss_link_check(hil_firmware_${build} ${precision})
 endforeach()
+
+# The float HIL firmware for robots of at most 8 modules: the RAM a shorter robot needs on a smaller
+# MCU, and a firmware that refuses a longer robot (tests/test_validate_target_qemu.py).
+ss_core_variant(float O2 MAX_MODULES 8)
+ss_target_program(hil_firmware_float_O2_max8 stm32f405 float O2 CORE ss_core_float_O2_max8
+  SOURCES hil/firmware.c DEFINES "SS_HIL_BUILD=\"snakesense float -O2, at most 8 modules\"")
+ss_link_check(hil_firmware_float_O2_max8 float)
 
 # The C core's own tests on the target (mps2-an386: 4 MB of RAM for the test programs, which load
 # whole CSV files), reading testdata/ on the host through semihosting. Every core/tests/test_*.c

@@ -562,7 +562,7 @@ def avr_node(avr: Path) -> dict:
 
 def hil_firmware(arm: Path) -> dict:
     out = {}
-    for build in BUILDS:
+    for build in BUILDS + ("float_O2_max8",):  # max8: built for at most 8 modules (SS_MAX_MODULES)
         flash, ram, by_lib = flash_ram(read_map(arm / f"hil_firmware_{build}.map"))
         out[build] = {"flash_bytes": flash, "ram_bytes_static": ram,
                       "by_library": {k: v for k, v in sorted(by_lib.items()) if v["flash"] or v["ram"]}}

@@ -1,7 +1,7 @@
 """The paper's HIL with the algorithm on the emulated MCU (docs/embedded.md, issue 13).
 
 A noise-free simulated recording of a 20-module robot (`snakesense simulate`, ideal sensors) is
-streamed through the HIL firmware in QEMU (embedded/qemu_hil.py), which computes every frame in
+streamed through the HIL firmware in QEMU (snakesense.validate.target_qemu), which computes every frame in
 single precision; the shapes must match snakesense's double-precision host result to
 0.01 mm and 0.01 deg (MAE of every body's position and orientation component). The double
 firmware must match it to 1e-9, and bad input must get error replies, never a crash.
@@ -29,9 +29,7 @@ import numpy as np
 import pytest
 
 import snakesense
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import qemu_hil  # noqa: E402
+from snakesense.validate import target_qemu as qemu_hil
 
 N = 20
 SECONDS = 5.0

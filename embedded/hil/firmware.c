@@ -5,7 +5,8 @@
  * It receives a robot config and then frames of n+1 sensor Euler angles over USART1 (protocol:
  * protocol.h, docs/embedded.md), computes each frame with the core (ss_shape_from_euler, in the
  * precision it was built with) and sends the shape back: joint angles, twists, the positions and
- * orientations of P1..Pn and G, and the CPU cycles the frame took (SysTick).
+ * orientations (Euler angles and rotation matrices) of P1..Pn and G, and the CPU cycles the frame
+ * took (SysTick).
  *
  * Bytes come in by the USART1 receive interrupt into a ring buffer, so none are lost while a
  * frame is computed; replies go out by polling. Under QEMU the USART needs no clock or pin
@@ -86,7 +87,7 @@ static void uart_put(uint8_t byte) {
 /* Largest payload in: a config of SS_MAX_MODULES modules with mountings. */
 #define HIL_MAX_PAYLOAD (4u + (2u * SS_MAX_MODULES + 6u + 3u * (SS_MAX_MODULES + 1u)) * REAL_BYTES)
 /* Largest reply: a shape. */
-#define HIL_MAX_REPLY (12u + (3u * SS_MAX_MODULES + 6u * (SS_MAX_MODULES + 1u)) * REAL_BYTES)
+#define HIL_MAX_REPLY (12u + (3u * SS_MAX_MODULES + 15u * (SS_MAX_MODULES + 1u)) * REAL_BYTES)
 
 static uint16_t crc16_add(uint16_t crc, uint8_t byte) {
     int bit;
@@ -143,6 +144,7 @@ static int g_robot_ready;
 static ss_real g_euler_deg[(SS_MAX_MODULES + 1) * 3];
 static ss_real g_joint_deg[SS_MAX_MODULES * 2], g_twist_deg[SS_MAX_MODULES];
 static ss_real g_xyz_mm[(SS_MAX_MODULES + 1) * 3], g_rpy_deg[(SS_MAX_MODULES + 1) * 3];
+static ss_real g_p0_from_body[(SS_MAX_MODULES + 1) * 9];
 
 static ss_real get_real(const uint8_t *p) {
     ss_real v;
@@ -210,7 +212,7 @@ static uint8_t *put_reals(uint8_t *p, const ss_real *v, size_t count) {
 }
 
 static void on_frame(const uint8_t *p, uint32_t length) {
-    const ss_shape out = {g_joint_deg, g_twist_deg, g_xyz_mm, NULL, g_rpy_deg};
+    const ss_shape out = {g_joint_deg, g_twist_deg, g_xyz_mm, g_p0_from_body, g_rpy_deg};
     size_t n, values;
     uint32_t t0, t1;
     ss_status st;
@@ -239,6 +241,7 @@ static void on_frame(const uint8_t *p, uint32_t length) {
         q = put_reals(q, g_twist_deg, n);
         q = put_reals(q, g_xyz_mm, 3u * (n + 1u));
         q = put_reals(q, g_rpy_deg, 3u * (n + 1u));
+        q = put_reals(q, g_p0_from_body, 9u * (n + 1u));
     }
     send('s', g_reply, (uint32_t)(q - g_reply));
 }

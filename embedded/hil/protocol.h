@@ -1,6 +1,7 @@
 /*
  * The HIL link between a host and the shape-sensing MCU (docs/embedded.md, "The HIL protocol").
- * The firmware (hil/firmware.c) implements the target side, embedded/qemu_hil.py the host side.
+ * The firmware (hil/firmware.c) implements the target side, src/snakesense/validate/target_qemu.py
+ * the host side.
  *
  * Every message, both directions:
  *     'S' 'S' | type (1) | length (2, LE) | payload (length bytes) | crc (2, LE)
@@ -20,8 +21,9 @@
  *   'c' config result      u8 ss_status, u8 stage (HIL_STAGE_*), u8 module or platform index, u8 0
  *   's' shape              u32 sequence, u8 ss_status, u8 0, u8 0, u8 0, u32 cycles (SysTick at the CPU
  *                          clock around ss_shape_from_euler, interrupts included); if the status is 0:
- *                          real joint_deg[n][2], twist_deg[n], xyz_mm[n+1][3], rpy_deg[n+1][3]
- *                          (bodies P1..Pn then G, in P0)
+ *                          real joint_deg[n][2], twist_deg[n], xyz_mm[n+1][3], rpy_deg[n+1][3],
+ *                          p0_from_body[n+1][9] (row-major rotation matrices; bodies P1..Pn then G,
+ *                          in P0)
  *   'e' error              u8 HIL_ERROR_*, u8 the type of the message it concerns (0 if unknown), u16 0
  * The target sends a hello when it starts, and answers every complete message with exactly one
  * reply ('h', 'c', 's' or 'e'). After an error it looks for the next 'S' 'S'.
@@ -29,7 +31,7 @@
 #ifndef SS_HIL_PROTOCOL_H
 #define SS_HIL_PROTOCOL_H
 
-#define HIL_PROTOCOL_VERSION 1u
+#define HIL_PROTOCOL_VERSION 2u /* 2: the shape carries the rotation matrices too */
 #define HIL_SYNC 0x53u /* 'S', twice */
 #define HIL_HEADER_BYTES 5u /* sync, sync, type, length (2) */
 #define HIL_CRC_BYTES 2u

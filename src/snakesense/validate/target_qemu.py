@@ -1,16 +1,20 @@
-"""Host side of the HIL link: stream sensor frames to the HIL firmware in QEMU, read the shapes back.
+"""The HIL target: stream sensor frames to the HIL firmware in QEMU and read the shapes back.
 
 The firmware (embedded/hil/firmware.c, built by `make embedded`) runs on an emulated STM32F405
-(qemu-system-arm -M netduinoplus2); its USART1 is QEMU's stdio, this process's pipes. The wire
-format is in embedded/hil/protocol.h and docs/embedded.md. Standalone: numpy and the standard
-library only; the robot may be a ``snakesense.Robot`` or a plain mapping.
+(qemu-system-arm -M netduinoplus2) and computes each frame with the core in the precision it was
+built with; its USART1 is QEMU's stdio, this process's pipes. The wire format is in
+embedded/hil/protocol.h and docs/embedded.md. ``snakesense validate hil --target qemu``
+(snakesense.validate.hil) compares what it computes with the virtual model. numpy and the
+standard library only; the robot may be a ``snakesense.Robot`` or a plain mapping.
 
-    from qemu_hil import run_on_qemu
+    from snakesense.validate.target_qemu import run_on_qemu
     result = run_on_qemu(robot, euler_deg)          # euler_deg (T, n+1, 3), degrees
-    result.xyz_mm, result.rpy_deg, result.joint_deg, result.twist_deg, result.status, result.cycles
+    result.xyz_mm, result.rpy_deg, result.p0_from_body, result.joint_deg, result.twist_deg, result.status
 
-Errors are QemuHilError subclasses with a message that says what to do: QemuNotFound,
-ImageNotFound, QemuExited, QemuTimeout, ProtocolError, ConfigRejected.
+The images are looked for in the checkout's build/embedded/arm (the package installed editable
+from a clone, `make install`), unless ``image`` names one. Errors are QemuHilError subclasses
+with a message that says what to do: QemuNotFound, ImageNotFound, QemuExited, QemuTimeout,
+ProtocolError, ConfigRejected.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import os
 import queue
 import shutil
+import signal
 import struct
 import subprocess
 import tempfile
@@ -25,15 +30,16 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parent.parent
-IMAGE_DIR = REPO / "build" / "embedded" / "arm"
+REPO = Path(__file__).resolve().parents[3]      # the checkout: src/snakesense/validate/ is three below it
+IMAGE_DIR = REPO / "build" / "embedded" / "arm"  # where `make embedded` puts the images
 MACHINE = "netduinoplus2"
-TARGET = "qemu-system-arm -M netduinoplus2 (STM32F405, Cortex-M4F)"
-PROTOCOL_VERSION = 1
+QEMU = "qemu-system-arm"
+TARGET = "qemu-netduinoplus2 (STM32F405, Cortex-M4F)"
+PROTOCOL_VERSION = 2
 SYNC = b"SS"
 
 STATUS = {0: "ok", 1: "invalid argument", 2: "input is NaN or infinite", 3: "quaternion is not of unit norm",
@@ -79,6 +85,7 @@ class QemuShapes:
     twist_deg: np.ndarray   # (T, n)
     xyz_mm: np.ndarray      # (T, n+1, 3) positions in P0
     rpy_deg: np.ndarray     # (T, n+1, 3) ZYX roll, pitch, yaw in P0
+    p0_from_body: np.ndarray  # (T, n+1, 3, 3) the same orientations as rotation matrices (as the MCU computed them)
     status: np.ndarray      # (T,) ss_status of each frame (0 = ok, 2 = an input was NaN or infinite, ...)
     cycles: np.ndarray      # (T,) CPU cycles of ss_shape_from_euler (SysTick mod 2^24; meaningful with -icount)
     precision: str          # "float" or "double": what the MCU computed in
@@ -147,11 +154,7 @@ class _Link:
     """QEMU running the firmware, its serial line on our pipes, messages read by a thread."""
 
     def __init__(self, image: Path, qemu: str, icount: bool):
-        exe = shutil.which(qemu)
-        if exe is None:
-            raise QemuNotFound(f"{qemu} not found: install QEMU (Debian: apt-get install qemu-system-arm)")
-        if not image.is_file():
-            raise ImageNotFound(f"{image} not found: build the HIL firmware with `make embedded`")
+        exe = check_available(image, qemu)
         self.tmp = tempfile.TemporaryDirectory(prefix="qemu-hil-")
         self.console = Path(self.tmp.name) / "semihosting.txt"
         cmd = [exe, "-M", MACHINE, "-display", "none", "-monitor", "none", "-nodefaults",
@@ -225,7 +228,13 @@ class _Link:
         err = self.proc.stderr.read().decode(errors="replace").strip() if code is not None else ""
         console = self.console.read_text(errors="replace").strip() if self.console.exists() else ""
         detail = "; ".join(x for x in (err, console) if x)
-        raise QemuExited(f"QEMU exited {when} (exit code {code}){': ' + detail if detail else ''}")
+        how = f"exit code {code}"
+        if code is not None and code < 0:
+            try:
+                how = f"killed by {signal.Signals(-code).name}"
+            except ValueError:
+                how = f"killed by signal {-code}"
+        raise QemuExited(f"QEMU exited {when} ({how}){': ' + detail if detail else ''}")
 
     def close(self) -> None:
         if self.proc.poll() is None:
@@ -242,12 +251,24 @@ class _Link:
 
 
 def default_image(precision: str = "float", opt: str = "O2") -> Path:
+    """The HIL firmware `make embedded` builds for ``precision`` ("float", "double") at ``-O{opt}``."""
     return IMAGE_DIR / f"hil_firmware_{precision}_{opt}.elf"
 
 
+def check_available(image: str | Path, qemu: str = QEMU) -> str:
+    """The path of the QEMU executable, after checking that it and the firmware ``image`` exist."""
+    exe = shutil.which(qemu)
+    if exe is None:
+        raise QemuNotFound(f"{qemu} not found: install QEMU (Debian: apt-get install qemu-system-arm)")
+    if not Path(image).is_file():
+        raise ImageNotFound(f"{image} not found: build the HIL firmware with `make embedded` (in the snakesense "
+                            f"checkout)")
+    return exe
+
+
 def run_on_qemu(robot: Any, euler_deg_frames: Any, *, precision: str = "float", image: str | Path | None = None,
-                qemu: str = "qemu-system-arm", timeout_s: float = 30.0, window: int = 16,
-                icount: bool = False) -> QemuShapes:
+                qemu: str = QEMU, timeout_s: float = 30.0, window: int = 16, icount: bool = False,
+                progress: Callable[[str, int, int | None], None] | None = None) -> QemuShapes:
     """Compute the shape of every frame on the emulated MCU.
 
     robot: a snakesense.Robot or a mapping (see _robot_fields). euler_deg_frames: (T, n+1, 3) WT901
@@ -255,6 +276,7 @@ def run_on_qemu(robot: Any, euler_deg_frames: Any, *, precision: str = "float", 
     ("float", the default, or "double"), unless ``image`` names an ELF. Frames go out ``window``
     at a time ahead of the replies; ``timeout_s`` bounds the wait for the start and for each reply. ``icount``:
     run QEMU with -icount shift=0, so that ``cycles`` counts instructions x 0.168 (slower).
+    progress(stage, done, total): stage "target", frames answered so far (every 16 frames and at the end).
     """
     fields = _robot_fields(robot)
     n = fields["n"]
@@ -298,16 +320,24 @@ def run_on_qemu(robot: Any, euler_deg_frames: Any, *, precision: str = "float", 
         t = len(frames)
         out = QemuShapes(joint_deg=np.full((t, n, 2), np.nan), twist_deg=np.full((t, n), np.nan),
                          xyz_mm=np.full((t, n + 1, 3), np.nan), rpy_deg=np.full((t, n + 1, 3), np.nan),
+                         p0_from_body=np.full((t, n + 1, 3, 3), np.nan),
                          status=np.zeros(t, dtype=np.int64), cycles=np.zeros(t, dtype=np.int64),
                          precision="float" if real_bytes == 4 else "double", build=build)
-        counts = (2 * n, n, 3 * (n + 1), 3 * (n + 1))
+        counts = (2 * n, n, 3 * (n + 1), 3 * (n + 1), 9 * (n + 1))
         payload = frames.astype(dtype).reshape(t, -1)
         sent = 0
+        if progress is not None:
+            progress("target", 0, t)
         for done in range(t):
-            while sent < t and sent < done + window:
-                link.send(encode(b"F", struct.pack("<I", sent) + payload[sent].tobytes()))
-                sent += 1
-            kind, reply = link.receive(timeout_s)
+            if progress is not None and done and done % window == 0:
+                progress("target", done, t)
+            try:
+                while sent < t and sent < done + window:
+                    link.send(encode(b"F", struct.pack("<I", sent) + payload[sent].tobytes()))
+                    sent += 1
+                kind, reply = link.receive(timeout_s)
+            except (QemuExited, QemuTimeout) as e:  # say how far it got
+                raise type(e)(f"after {done} of {t} frames: {e}") from None
             if kind == "e":
                 raise ProtocolError(f"frame {done}: the firmware answered error "
                                     f"{ERRORS.get(reply[0], reply[0])} for a message of type {chr(reply[1])!r}")
@@ -321,12 +351,15 @@ def run_on_qemu(robot: Any, euler_deg_frames: Any, *, precision: str = "float", 
                 v = np.frombuffer(reply, dtype=dtype, offset=12)
                 if len(v) != sum(counts):
                     raise ProtocolError(f"frame {done}: {len(v)} values in the reply, expected {sum(counts)}")
-                a, b, c = counts[0], counts[0] + counts[1], counts[0] + counts[1] + counts[2]
+                a, b, c, d = np.cumsum(counts[:4])
                 out.joint_deg[done] = v[:a].reshape(n, 2)
                 out.twist_deg[done] = v[a:b]
                 out.xyz_mm[done] = v[b:c].reshape(n + 1, 3)
-                out.rpy_deg[done] = v[c:].reshape(n + 1, 3)
+                out.rpy_deg[done] = v[c:d].reshape(n + 1, 3)
+                out.p0_from_body[done] = v[d:].reshape(n + 1, 3, 3)
         out.wall_s = time.monotonic() - started
+        if progress is not None:
+            progress("target", t, t)
         return out
     finally:
         link.close()
