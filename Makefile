@@ -63,8 +63,9 @@ bench: install
 # with a link check, the C tests on the emulated MCU, the QEMU HIL test, flash/RAM and per-frame cost
 # -> build/embedded/report.json. Needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi,
 # qemu-system-arm, gcc-avr and avr-libc (.ci/run installs them); no virtual environment, except that
-# the HIL test (embedded/test_qemu_hil.py) runs with $(PY) when it exists (make install first).
-# Without it the HIL test is skipped, unless HIL=required.
+# the HIL tests (embedded/test_qemu_hil.py, and validate hil --target qemu in
+# tests/test_validate_target_qemu.py) run with $(PY) when it exists (make install first).
+# Without it the HIL tests are skipped, unless HIL=required (which also fails any of their skips).
 EMB := build/embedded
 embedded:
 	cmake -S embedded -B $(EMB)/arm -G Ninja -DCMAKE_TOOLCHAIN_FILE=$(CURDIR)/embedded/cmake/arm-none-eabi.cmake >/dev/null
@@ -72,8 +73,8 @@ embedded:
 	cmake -S embedded/avr -B $(EMB)/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=$(CURDIR)/embedded/cmake/avr.cmake >/dev/null
 	cmake --build $(EMB)/avr -j$(JOBS)
 	rm -f $(EMB)/hil.json
-	@if [ -x $(PY) ]; then echo "$(PY) -m pytest embedded/test_qemu_hil.py"; \
-	  $(PY) -m pytest -q -p no:cacheprovider embedded/test_qemu_hil.py; \
+	@if [ -x $(PY) ]; then echo "SNAKESENSE_HIL=$(HIL) $(PY) -m pytest embedded/test_qemu_hil.py tests/test_validate_target_qemu.py"; \
+	  SNAKESENSE_HIL=$(HIL) $(PY) -m pytest -q -p no:cacheprovider embedded/test_qemu_hil.py tests/test_validate_target_qemu.py; \
 	elif [ "$(HIL)" = required ]; then echo "make embedded: HIL=required, but there is no $(PY) (make install)" >&2; exit 1; \
 	else echo "make embedded: the QEMU HIL test is SKIPPED: no $(PY) (run make install first)"; fi
 	$(PYTHON) embedded/report.py --build $(EMB) --jobs $(JOBS)

@@ -9,14 +9,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..validate.hil import DEFAULT_TOLERANCE_DEG, DEFAULT_TOLERANCE_MM, summary_lines, validate_hil
+from ..validate.hil import DEFAULT_TOLERANCE_DEG, DEFAULT_TOLERANCE_MM, TARGETS, summary_lines, validate_hil
 from .common import (ProgressBar, add_estimator_arguments, describe_error, estimator_options, non_negative,
                      non_negative_int, positive)
 
 
 HIL_HELP = """\
-Runs snakesense's algorithm (the C core's --estimator on --input, or the SHAPE.csv of --shape
-computed elsewhere, e.g. on the robot's microcontroller) and the virtual model (Pinocchio on the
+Runs snakesense's algorithm (the C core's --estimator on --input, on this machine or with
+--target qemu in the HIL firmware on an emulated Cortex-M4F in single precision, or the SHAPE.csv
+of --shape computed elsewhere, e.g. on the robot's microcontroller) and the virtual model (Pinocchio on the
 robot's URDF, with its own joint extraction) on the same sensor data, and reports per joint
 the errors of theta_x, theta_y (deg) and per platform P1..Pn and G the errors of x, y, z
 (mm), roll, pitch, yaw (deg, differences wrapped to (-180, 180]) and the rotation angle
@@ -27,9 +28,11 @@ its two sensors like --estimator direct: with --estimator chain the HIL differen
 correction of the sensor errors (expected, not a fault), and --truth measures its accuracy.
 
 Writes DIR/report.json, DIR/report.html (self-contained) and PNG figures in the style of
-the paper's Figs. 8-11 (docs/validation.md). DIR is replaced as a whole when complete.
+the paper's Figs. 8-11 (docs/validation.md), and with --target qemu the target's output as
+DIR/shape.csv. DIR is replaced as a whole when complete.
 Exit status: 0 report written, 1 with --check when the algorithm and the virtual model
-disagree beyond the tolerances, 2 bad input."""
+disagree beyond the tolerances, 2 bad input (or a target that cannot run: no QEMU, no firmware
+image, QEMU stopped)."""
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -49,10 +52,17 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    "sides: the sensors' measured mountings; one made for another robot is an error")
     h.add_argument("--report", required=True, metavar="DIR", help="report directory (created or replaced)")
     add_estimator_arguments(h)
-    h.add_argument("--tolerance-mm", type=positive, default=DEFAULT_TOLERANCE_MM, metavar="MM",
-                   help=f"agreement tolerance for positions (default {DEFAULT_TOLERANCE_MM:g})")
-    h.add_argument("--tolerance-deg", type=positive, default=DEFAULT_TOLERANCE_DEG, metavar="DEG",
-                   help=f"agreement tolerance for angles (default {DEFAULT_TOLERANCE_DEG:g})")
+    h.add_argument("--target", choices=TARGETS, default="host", help="where the algorithm runs: host (default: "
+                   "this machine, double) or qemu (the HIL firmware on an emulated STM32F405, float; `make "
+                   "embedded` builds it; the direct estimator on Euler angles)")
+    h.add_argument("--image", metavar="ELF", help="with --target qemu: the firmware image (default "
+                   "build/embedded/arm/hil_firmware_float_O2.elf of the checkout)")
+    h.add_argument("--tolerance-mm", type=positive, metavar="MM",
+                   help=f"agreement tolerance for positions (default {DEFAULT_TOLERANCE_MM:g}; for a float32 "
+                        f"target from the chain, docs/validation.md)")
+    h.add_argument("--tolerance-deg", type=positive, metavar="DEG",
+                   help=f"agreement tolerance for angles (default {DEFAULT_TOLERANCE_DEG:g}; for a float32 "
+                        f"target from the chain)")
     h.add_argument("--check", action="store_true", help="exit 1 if the agreement is not within the tolerances")
     h.add_argument("--threads", type=non_negative_int, default=0, metavar="N", help="core threads (default 0: all cores)")
     h.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -71,9 +81,13 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         words += ["--estimator", args.estimator]
     if args.heading is not None:
         words += ["--heading", args.heading]
-    if args.tolerance_mm != DEFAULT_TOLERANCE_MM:
+    if args.target != "host":
+        words += ["--target", args.target]
+    if args.image is not None:
+        words += ["--image", args.image]
+    if args.tolerance_mm is not None:
         words += ["--tolerance-mm", f"{args.tolerance_mm:g}"]
-    if args.tolerance_deg != DEFAULT_TOLERANCE_DEG:
+    if args.tolerance_deg is not None:
         words += ["--tolerance-deg", f"{args.tolerance_deg:g}"]
     return words + (["--check"] if args.check else [])
 
@@ -86,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
             result = validate_hil(args.robot, args.input, args.report, truth_path=args.truth, shape_path=args.shape,
                                   threads=args.threads, tolerance_mm=args.tolerance_mm, tolerance_deg=args.tolerance_deg,
                                   progress=bar, command=_command_line(args), calibration_path=args.calibration,
-                                  estimator=args.estimator, options=estimator_options(args))
+                                  estimator=args.estimator, options=estimator_options(args), target=args.target,
+                                  image=args.image)
     except (ValueError, OSError) as e:  # ValidationError, CsvError, RobotFileError
         print(f"snakesense: error: {describe_error(e)}", file=sys.stderr)
         return 2

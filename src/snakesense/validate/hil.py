@@ -5,8 +5,9 @@ on dSPACE) on the same sensor data and compares joint angles, platform positions
 orientations (Figs. 8-11, MAE). Here:
 
 - the **algorithm** is snakesense's C core (an estimator, ``--estimator``: ``direct`` by default,
-  or ``chain``, on ANGLES.csv), or, with ``--shape``, a SHAPE.csv computed elsewhere (e.g. on the
-  robot's microcontroller);
+  or ``chain``, on ANGLES.csv), on the host or, with ``--target qemu``, in the HIL firmware on an
+  emulated Cortex-M4F in single precision (snakesense.validate.target_qemu), or, with ``--shape``,
+  a SHAPE.csv computed elsewhere (e.g. on the robot's microcontroller);
 - the **virtual model** is ``snakesense.sim.virtual.VirtualRobot``: Pinocchio on the robot's
   URDF, with its own reading of the sensors (a numerical nearest-U-joint projection), its own
   forward kinematics and Euler angles; none of snakesense's kinematics code. It reads each joint
@@ -19,7 +20,8 @@ orientations (Figs. 8-11, MAE). Here:
 Rows of the files are matched by ``t_s`` (rounded to the microsecond, SHAPE.csv's
 resolution); only frames present in every file given are compared. The report (report.json,
 PNG figures, report.html; schema in docs/validation.md) is written into a temporary directory
-beside ``--report DIR`` and renamed into place when complete.
+beside ``--report DIR`` and renamed into place when complete; with ``--target`` it holds the
+target's output as DIR/shape.csv too.
 """
 
 from __future__ import annotations
@@ -38,14 +40,18 @@ import numpy as np
 
 from .._version import __version__
 from ..estimators import make_estimator
-from ..io.csv import read_angles, shape_columns
+from ..io.csv import ShapeWriter, read_angles, shape_columns
 from ..model import Robot
 from ..model.rotations import matrix_from_euler_deg, rotation_angle_deg, wrap_deg
-from . import report
+from . import report, target_qemu
 
 SCHEMA = "snakesense-validate-hil/2"
-DEFAULT_TOLERANCE_MM = 1e-6   # --check: algorithm vs virtual model, positions
+DEFAULT_TOLERANCE_MM = 1e-6   # --check: algorithm vs virtual model, positions (double precision)
 DEFAULT_TOLERANCE_DEG = 1e-6  # --check: joint angles and orientations (the paper: < 1e-6 deg)
+TARGETS = ("host", "qemu")    # --target: where the algorithm runs
+FLOAT32_EPSILON = 2.0 ** -23  # the spacing of float32 numbers at 1 (numpy.finfo(numpy.float32).eps)
+TARGET_TOLERANCE_FACTOR = 4.0  # target_tolerances: the rounding of every angle, summed along the chain, times this
+_PRECISIONS = {"float": "float32", "double": "float64"}  # the firmware's precision -> the report's name
 CHUNK_FRAMES = 2000           # frames per call of the virtual model (progress bar steps)
 _TIME_TICKS_PER_S = 1_000_000  # t_s matching resolution: 1 us
 
@@ -200,6 +206,67 @@ def run_algorithm(robot: Robot, angles: np.ndarray, kind: str, threads: int = 0,
                   shape.p0_from_body.copy())
 
 
+def run_target(robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray, image: str | Path | None = None,
+               steps: Steps | None = None) -> tuple[Series, Any, dict]:
+    """The algorithm (the core's direct pipeline) on the HIL firmware in QEMU (snakesense.validate.target_qemu):
+    its Series, the raw QemuShapes and the report's ``algorithm`` section. Any failure of the target is a
+    ValidationError that says what to do (install QEMU, `make embedded`, ...)."""
+    steps = steps if steps is not None else Steps()
+    path = Path(image) if image is not None else target_qemu.default_image("float")
+    steps.start("target", len(euler_deg))
+    try:
+        mcu = target_qemu.run_on_qemu(robot, euler_deg, image=path,
+                                      progress=lambda stage, done, total: steps.update(done - steps.n))
+    except target_qemu.QemuHilError as e:
+        raise ValidationError(f"--target qemu: {e}") from e
+    bad = np.flatnonzero(mcu.status != 0)
+    if len(bad):
+        status = int(mcu.status[bad[0]])
+        raise ValidationError(f"--target qemu: the firmware did not compute the frame at t_s {t_s[bad[0]]:g} "
+                              f"({target_qemu.STATUS.get(status, f'status {status}')}; {len(bad)} frames in all)")
+    precision = _PRECISIONS[mcu.precision]
+    series = Series(f"snakesense on the target ({precision})", mcu.joint_deg, mcu.xyz_mm, mcu.rpy_deg,
+                    mcu.p0_from_body)  # its own matrices: float Euler angles near gimbal lock would lose digits
+    about = {"source": "target", "target": mcu.target, "precision": precision, "estimator": "direct",
+             "image": str(path), "build": mcu.build, "frames": int(len(euler_deg)), "wall_s": round(mcu.wall_s, 3),
+             "description": f"snakesense C core, estimator direct (ss_shape_from_euler), in the HIL firmware "
+                            f"({mcu.build}) on {mcu.target} under QEMU, in {precision}; frames sent over its "
+                            f"USART, the shapes sent back (docs/embedded.md); written as shape.csv"}
+    return series, mcu, about
+
+
+def target_tolerances(robot: Robot, precision: str) -> tuple[float, float, str]:
+    """The default --check tolerances (mm, deg) for the algorithm computed in ``precision`` ("float64",
+    "float32"), and why (docs/validation.md, "A float32 target").
+
+    float64: DEFAULT_TOLERANCE_MM, DEFAULT_TOLERANCE_DEG. float32: every angle (up to 180 deg) is
+    rounded to about FLOAT32_EPSILON * 180 deg, the errors of the n joints add up along the chain, and
+    a turn of a joint moves what is above it by the angle times the lever arm, at most the chain's
+    length L (the d1 + d2 of every module and the tool offset): TARGET_TOLERANCE_FACTOR * n * eps *
+    180 deg and the same angle in radians times L mm.
+    """
+    if precision != "float32":
+        return DEFAULT_TOLERANCE_MM, DEFAULT_TOLERANCE_DEG, "default for double precision"
+    n = robot.modules
+    length_mm = float(sum(robot.d1_mm) + sum(robot.d2_mm) + math.hypot(*robot.tool.xyz_mm))
+    angle_rad = TARGET_TOLERANCE_FACTOR * n * FLOAT32_EPSILON * math.pi
+    return (angle_rad * length_mm, math.degrees(angle_rad),
+            f"default for float32: {TARGET_TOLERANCE_FACTOR:g} * n * eps * 180 deg and that angle in radians "
+            f"times the chain's length {length_mm:g} mm (n = {n}, eps = 2^-23)")
+
+
+def write_shape_csv(path: Path, robot: Robot, t_s: np.ndarray, series: Series, twist_deg: np.ndarray) -> None:
+    """A SHAPE.csv (docs/formats.md) of ``series`` and its twists at ``t_s``."""
+    shape = robot.empty_shape(len(t_s))
+    shape.joint_deg[:] = series.joint_deg
+    shape.twist_deg[:] = twist_deg
+    shape.xyz_mm[:] = series.xyz_mm
+    shape.rpy_deg[:] = series.rpy_deg
+    shape.p0_from_body[:] = series.p0_from_body
+    with open(path, "wb") as f:
+        ShapeWriter(f, robot).write(t_s, shape)
+
+
 def run_virtual(robot: Robot, angles: np.ndarray, kind: str, steps: Steps | None = None) -> tuple[Series, dict]:
     """The virtual model (Pinocchio on the URDF) on the same sensor inputs; also a description of it.
 
@@ -312,21 +379,34 @@ def compare(subject: Series, ref: Series, t_s: np.ndarray, modules: int) -> dict
     return {"subject": subject.label, "reference": ref.label, "joints": joints, "bodies": bodies, "summary": summary}
 
 
-def agreement(comparison: dict, tolerance_mm: float, tolerance_deg: float) -> dict:
-    """Whether every error of a comparison is within the tolerances."""
+def euler_within(subject: Series, ref: Series, tolerance_deg: float) -> bool:
+    """Whether the Euler angles agree within ``tolerance_deg`` as far as they are defined: pitch within it,
+    roll and yaw within tolerance_deg / |cos(reference pitch)|. Near pitch +-90 deg (gimbal lock) roll
+    and yaw carry the rounding of their matrix entries divided by cos(pitch), in any precision; the
+    orientation itself is checked by the rotation angle."""
+    e = np.abs(wrap_deg(subject.rpy_deg - ref.rpy_deg))
+    cos_pitch = np.abs(np.cos(np.radians(ref.rpy_deg[..., 1])))
+    return bool((e[..., 1] <= tolerance_deg).all() and (e[..., 0] * cos_pitch <= tolerance_deg).all()
+                and (e[..., 2] * cos_pitch <= tolerance_deg).all())
+
+
+def agreement(comparison: dict, tolerance_mm: float, tolerance_deg: float, euler_ok: bool | None = None) -> dict:
+    """Whether every error of a comparison is within the tolerances. ``euler_ok``: the Euler angles' verdict
+    (``euler_within``); None: their largest error against ``tolerance_deg``."""
     s = comparison["summary"]
-    deg = max(s["max_joint_error_deg"]["value"], s["max_euler_error_deg"]["value"],
-              s["max_rotation_error_deg"]["value"])
+    deg = max(s["max_joint_error_deg"]["value"], s["max_rotation_error_deg"]["value"])
+    if euler_ok is None:
+        euler_ok = s["max_euler_error_deg"]["value"] <= tolerance_deg
     mm = max(s["max_position_error_mm"]["value"], s["max_distance_mm"]["value"])
     return {"tolerance_mm": tolerance_mm, "tolerance_deg": tolerance_deg,
-            "within_tolerance": bool(mm <= tolerance_mm and deg <= tolerance_deg)}
+            "within_tolerance": bool(mm <= tolerance_mm and deg <= tolerance_deg and euler_ok)}
 
 
 # ---- the report directory ----
 
 def _report_files() -> set[str]:
-    return {"report.json", "report.html"} | {f"{key}_{kind}.png" for key in ("hil", "accuracy")
-                                             for kind in report.FIGURE_KINDS}
+    return {"report.json", "report.html", "shape.csv"} | {f"{key}_{kind}.png" for key in ("hil", "accuracy")
+                                                          for kind in report.FIGURE_KINDS}
 
 
 def _prepare_target(target: Path, inputs: Sequence[str | None], files: set[str] | None = None) -> None:
@@ -362,29 +442,49 @@ def _commit(temp: Path, target: Path) -> None:
 # ---- the command ----
 
 def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: str | None = None,
-                 shape_path: str | None = None, threads: int = 0, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
-                 tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
+                 shape_path: str | None = None, threads: int = 0, tolerance_mm: float | None = None,
+                 tolerance_deg: float | None = None,
                  progress: Callable[[str, int, int | None], None] | None = None,
                  command: Sequence[str] | None = None, calibration_path: str | None = None,
-                 estimator: str = "direct", options: dict[str, Any] | None = None) -> dict:
+                 estimator: str = "direct", options: dict[str, Any] | None = None, target: str = "host",
+                 image: str | None = None) -> dict:
     """Run the HIL validation and write the report into ``report_dir``; returns the report's dict.
 
     calibration_path: a calibration file whose mountings both sides use (robot.with_calibration).
     estimator, options: the algorithm's estimator and its keyword arguments (not with ``shape_path``).
-    progress(stage, done, total) follows the stages "reading" (rows), "virtual model" (frames)
-    and "figures".
+    target: where the algorithm runs, "host" (the extension) or "qemu" (the HIL firmware in QEMU,
+    the direct estimator; ``image``: its ELF, default the float firmware of `make embedded`).
+    tolerance_mm, tolerance_deg: for ``agreement``; None: the default for the precision that
+    computed the shape (``target_tolerances``).
+    progress(stage, done, total) follows the stages "reading" (rows), "target" (frames, with
+    --target qemu), "virtual model" (frames) and "figures".
     """
-    target = Path(report_dir)
-    _prepare_target(target, (robot_path, input_path, truth_path, shape_path, calibration_path))
+    if target not in TARGETS:
+        raise ValidationError(f"--target must be one of {', '.join(TARGETS)}, got {target!r}")
+    report_path = Path(report_dir)
+    _prepare_target(report_path, (robot_path, input_path, truth_path, shape_path, calibration_path, image))
     robot = Robot.from_toml(robot_path)
     if calibration_path is not None:
         robot = robot.with_calibration(calibration_path)
     if shape_path is not None and (estimator != "direct" or any(v is not None for v in (options or {}).values())):
         raise ValidationError("--estimator and its options choose how snakesense computes the shape; with --shape "
                               "it comes from the file")
+    if image is not None and target == "host":
+        raise ValidationError("--image is the firmware of --target qemu")
+    if target == "qemu":
+        if shape_path is not None:
+            raise ValidationError("--target qemu computes the shape on the target; --shape gives one computed "
+                                  "elsewhere: one or the other")
+        if estimator != "direct":
+            raise ValidationError(f"--target qemu runs the direct estimator (the HIL firmware calls "
+                                  f"ss_shape_from_euler), not {estimator!r}")
+        try:  # before reading any data
+            target_qemu.check_available(image if image is not None else target_qemu.default_image("float"))
+        except target_qemu.QemuHilError as e:
+            raise ValidationError(f"--target qemu: {e}") from e
     make_estimator(estimator, robot, **(options or {}))  # a bad name or option before any work
-    return _validate(robot, robot_path, input_path, target, truth_path, shape_path, threads, tolerance_mm,
-                     tolerance_deg, command, Steps(progress), estimator, options or {})
+    return _validate(robot, robot_path, input_path, report_path, truth_path, shape_path, threads, tolerance_mm,
+                     tolerance_deg, command, Steps(progress), estimator, options or {}, target, image)
 
 
 class Steps:
@@ -409,11 +509,15 @@ class Steps:
             self.progress(self.stage, self.n, self.total)
 
 
-def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, truth_path: str | None,
-              shape_path: str | None, threads: int, tolerance_mm: float, tolerance_deg: float,
+def _validate(robot: Robot, robot_path: str, input_path: str, report_path: Path, truth_path: str | None,
+              shape_path: str | None, threads: int, tolerance_mm: float | None, tolerance_deg: float | None,
               command: Sequence[str] | None, steps: Steps, estimator: str = "direct",
-              options: dict[str, Any] | None = None) -> dict:
+              options: dict[str, Any] | None = None, target: str = "host", image: str | None = None) -> dict:
     t_in, angles, kind = read_angles_all(input_path, robot, steps)
+    if target != "host" and kind != "euler":
+        raise ValidationError(f"{input_path}: --target {target} takes the WT901's Euler angles (columns "
+                              f"si_roll_deg, si_pitch_deg, si_yaw_deg), the firmware's input; this file has "
+                              f"quaternions")
     files = [(input_path, t_in)]
     shape_t = truth_t = None
     if shape_path is not None:
@@ -424,14 +528,28 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
         files.append((truth_path, truth_t))
     rows = match_frames(files)
     t_s, angles = t_in[rows[0]], angles[rows[0]]
+    mcu = None
     if shape_path is not None:
         subject = shape_series.take(rows[1])
+        algorithm = {"source": "shape_csv", "target": None, "precision": None, "estimator": None,
+                     "description": f"SHAPE.csv {shape_path} computed elsewhere"}
+    elif target == "qemu":
+        subject, mcu, algorithm = run_target(robot, t_s, angles, image, steps)
     else:
         subject = run_algorithm(robot, angles, kind, threads, estimator, options)
+        algorithm = {"source": "snakesense_core", "target": "host", "precision": "float64", "estimator": estimator,
+                     "description": _ALGORITHMS.get(estimator, f"snakesense C core, estimator {estimator}")}
     virtual, virtual_about = run_virtual(robot, angles, kind, steps)
 
     hil = compare(subject, virtual, t_s, robot.modules)
-    hil["agreement"] = agreement(hil, tolerance_mm, tolerance_deg)
+    default_mm, default_deg, basis = target_tolerances(robot, algorithm["precision"] or "float64")
+    given = [what for what, value in (("positions", tolerance_mm), ("angles", tolerance_deg)) if value is not None]
+    if given:
+        basis = "given" if len(given) == 2 else f"given for {given[0]}, otherwise the {basis}"
+    tolerance_mm = default_mm if tolerance_mm is None else tolerance_mm
+    tolerance_deg = default_deg if tolerance_deg is None else tolerance_deg
+    hil["agreement"] = agreement(hil, tolerance_mm, tolerance_deg, euler_within(subject, virtual, tolerance_deg))
+    hil["agreement"]["tolerance_basis"] = basis
     series = {"hil": (subject, virtual)}
     accuracy = None
     if truth_path is not None:
@@ -452,10 +570,7 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
                   "tool": {"xyz_mm": list(robot.tool.xyz_mm), "rpy_deg": list(robot.tool.rpy_deg)}},
         "inputs": {"angles": str(input_path), "angles_kind": kind, "shape": shape_path, "truth": truth_path},
         "frames": {"rows": counts, "t_first_s": float(t_s[0]), "t_last_s": float(t_s[-1])},
-        "algorithm": {"source": "shape_csv" if shape_path else "snakesense_core",
-                      "estimator": None if shape_path else estimator,
-                      "description": f"SHAPE.csv {shape_path} computed elsewhere" if shape_path else
-                      _ALGORITHMS.get(estimator, f"snakesense C core, estimator {estimator}")},
+        "algorithm": algorithm,
         "virtual_model": virtual_about,
         "hil": hil,
         "accuracy": accuracy,
@@ -463,9 +578,12 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
     }
 
     steps.start("figures", len(series) * len(report.FIGURE_KINDS))
-    target.parent.mkdir(parents=True, exist_ok=True)
-    temp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    report_path.parent.mkdir(parents=True, exist_ok=True)
+    temp = Path(tempfile.mkdtemp(prefix=f".{report_path.name}.", suffix=".tmp", dir=report_path.parent))
     try:
+        if mcu is not None:
+            write_shape_csv(temp / "shape.csv", robot, t_s, subject, mcu.twist_deg)
+            result["algorithm"]["shape_csv"] = "shape.csv"
         result["figures"] = report.write_figures(temp, t_s, series, {k: result[k] for k in series},
                                                   step=steps.update)
         with open(temp / "report.json", "w", encoding="utf-8") as f:
@@ -473,7 +591,7 @@ def _validate(robot: Robot, robot_path: str, input_path: str, target: Path, trut
             f.write("\n")
         (temp / "report.html").write_text(report.html(result, temp), encoding="utf-8")
         os.chmod(temp, 0o777 & ~_umask())
-        _commit(temp, target)
+        _commit(temp, report_path)
     except BaseException:
         shutil.rmtree(temp, ignore_errors=True)
         raise
@@ -494,7 +612,9 @@ def summary_lines(result: dict) -> list[str]:
     the report only.
     """
     lines = []
-    for key, title in (("hil", "algorithm vs virtual model"), ("accuracy", "estimate vs truth")):
+    algorithm = result.get("algorithm") or {}
+    on = f" on {algorithm['target']}, {algorithm['precision']}" if algorithm.get("source") == "target" else ""
+    for key, title in (("hil", f"algorithm{on} vs virtual model"), ("accuracy", f"estimate{on} vs truth")):
         c = result.get(key)
         if not c:
             continue
@@ -505,7 +625,9 @@ def summary_lines(result: dict) -> list[str]:
                 f"max orientation error {o['value']:.3g} deg ({o['body'].upper()}, rotation angle)")
         if "agreement" in c:
             a = c["agreement"]
-            text += (f"; within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg" if a["within_tolerance"]
-                     else f"; NOT within {a['tolerance_mm']:g} mm / {a['tolerance_deg']:g} deg")
+            text += (f"; within {a['tolerance_mm']:.3g} mm / {a['tolerance_deg']:.3g} deg" if a["within_tolerance"]
+                     else f"; NOT within {a['tolerance_mm']:.3g} mm / {a['tolerance_deg']:.3g} deg")
+            if a.get("tolerance_basis", "").startswith("default for float32"):
+                text += " (the float32 default)"
         lines.append(text)
     return lines
