@@ -698,8 +698,10 @@ static void test_dropped_sensors(void) {
     check(ok, "dropped sensors: every call SS_OK (NaN in a dropped sensor is not read)");
     check(flags_ok, "dropped sensors: exactly sensors 4 and 10 reported dropped while dropped, none distrusted");
     check(held_ok, "dropped top sensor: joint 10 held at its last value (%.3f, %.3f deg)", (double)held[0], (double)held[1]);
-#ifdef SS_USE_FLOAT /* what no sensor sees is held by the damping alone: rounding moves it more in float */
-    check(chain_worst < 0.35 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
+#ifdef SS_USE_FLOAT /* what no sensor sees is held by the damping alone: rounding moves it more in float
+                      (a random walk over the 40 frames; 0.50 x direct measured since the solver stops
+                      at a rounding-level step instead of retrying it with ever larger damping) */
+    check(chain_worst < 0.6 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
           chain_worst, direct_worst);
 #else
     check(chain_worst < 0.2 * direct_worst, "sensor 4 dropped: P9 within %.3f mm, direct on the stale angles %.3f mm",
