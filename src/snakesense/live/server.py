@@ -19,7 +19,6 @@ import asyncio
 import ipaddress
 import json
 import math
-import re
 import secrets
 import threading
 import time
@@ -29,10 +28,9 @@ from pathlib import Path
 from typing import Any, Callable
 from urllib.parse import urlsplit
 
-import numpy as np
 from aiohttp import WSCloseCode, WSMsgType, web
 
-from .. import _core
+from ..io.framejson import FrameEncoder, encode_frame, frame_message, paused_copy  # noqa: F401 - the API's frame
 from ..model import Robot
 from .pipeline import Result, Window
 
@@ -41,7 +39,6 @@ STATIC_DIR = Path(__file__).resolve().parent / "static"
 COMMANDS = ("pause", "resume", "record", "calibrate")
 CONTROL_TIMEOUT_S = 5.0  # a calibration is given its seconds on top of this
 MAX_QUEUED_REPLIES = 64  # a client that sends commands and reads no replies is disconnected
-_NON_FINITE = re.compile(rb"-?Infinity|NaN")
 
 
 # ---- JSON documents ----
@@ -62,135 +59,6 @@ def robot_description(robot: Robot, rate_hz: float, max_age_ms: float) -> dict:
         "rate_hz": rate_hz,
         "max_age_ms": max_age_ms,
     }
-
-
-def frame_message(result: Result, paused: bool = False) -> dict:
-    """The /api/frame document (and WebSocket message) of one Result as a dict: the reference
-    definition of what FrameEncoder writes. NaN stays NaN here (``encode_frame`` writes null).
-    With the chain estimator's health (``result.health``) each sensor also has
-    ``heading_residual_deg`` and ``distrusted``, and the frame a ``chain`` object (docs/api.md)."""
-    frame, shape, health = result.frame, result.shape, result.health
-    xyz = np.round(shape.xyz_mm, 6).tolist()
-    rpy = np.round(shape.rpy_deg, 6).tolist()
-    twist = [None] + np.round(shape.twist_deg, 6).tolist()
-    age = np.round(frame.age_ms, 6).tolist()
-    sensors = [{"platform": i, "age_ms": a, "status": st, "twist_deg": tw}
-               for i, (a, st, tw) in enumerate(zip(age, frame.state, twist))]
-    message = {
-        "t_s": round(frame.t_s, 6),
-        "run_s": round(result.run_s, 6),
-        "seq": frame.seq,
-        "joints_deg": np.round(shape.joint_deg, 6).tolist(),
-        "platforms": [{"xyz_mm": p, "rpy_deg": r} for p, r in zip(xyz[:-1], rpy[:-1])],
-        "g": {"xyz_mm": xyz[-1], "rpy_deg": rpy[-1]},
-        "sensors": sensors,
-    }
-    if health is not None:
-        for sensor, residual, distrusted in zip(sensors, np.round(health.heading_residual_deg, 6).tolist(),
-                                                health.distrusted.tolist()):
-            sensor.update(heading_residual_deg=residual, distrusted=distrusted)
-        message["chain"] = {"iterations": int(health.iterations), "converged": bool(health.converged),
-                            "cost": round(float(health.cost), 6), "at_limit": int(health.at_limit_count),
-                            "unobservable": (np.flatnonzero(health.unobservable) + 1).tolist()}
-    message.update(latency_ms=round(result.latency_ms, 6), degraded=frame.degraded, paused=paused,
-                   recording=result.recording)
-    return message
-
-
-def encode_frame(message: dict) -> bytes:
-    """Compact UTF-8 JSON of a frame message, NaN written as null (a frame has no free text)."""
-    data = json.dumps(message, separators=(",", ":")).encode()
-    if b"NaN" in data or b"Infinity" in data:
-        data = _NON_FINITE.sub(b"null", data)
-    return data
-
-
-class FrameEncoder:
-    """The JSON bytes of frame messages (the document of ``frame_message``), fast: the numbers
-    of a frame are formatted in one call of the core's formatter (6 decimals, correctly
-    rounded) into a template made once for the robot's size (and once more for frames with the
-    chain estimator's health). About ten times faster than json.dumps of the dict, which matters
-    at 100 Hz in the pipeline's thread.
-    """
-
-    _STATUS = {"ok": b'"ok"', "stale": b'"stale"', "missing": b'"missing"'}
-    _BOOL = (b"false", b"true")
-
-    def __init__(self, modules: int):
-        n, b = modules, modules + 1
-        self.modules = n
-        # the numbers in template order: t_s, run_s, joints, poses of P1..Pn and G, then ages, twists, the
-        # chain's heading residuals and cost (used with its health only), latency
-        self._values = np.empty((1, 2 + 2 * n + 6 * b + b + n + b + 1 + 1))
-        self._joints = self._values[0, 2:2 + 2 * n]
-        poses = self._values[0, 2 + 2 * n:2 + 2 * n + 6 * b].reshape(b, 6)
-        self._xyz, self._rpy = poses[:, :3], poses[:, 3:]
-        start = 2 + 2 * n + 6 * b
-        self._age = self._values[0, start:start + b]
-        self._twist = self._values[0, start + b:start + b + n]
-        self._residual = self._values[0, start + b + n:start + 2 * b + n]
-        self._numbers_before_sensors = start
-        self._residual[:] = np.nan  # formatted but not written without the chain's health
-        self._values[0, -2] = np.nan
-        self._templates = {False: self._make_template(False), True: self._make_template(True)}
-
-    def _make_template(self, chain: bool) -> bytes:
-        n, b = self.modules, self.modules + 1
-        pose = '{"xyz_mm":[%b,%b,%b],"rpy_deg":[%b,%b,%b]}'
-        extra = ',"heading_residual_deg":%b,"distrusted":%b' if chain else ""
-        sensors = ['{"platform":0,"age_ms":%b,"status":%b,"twist_deg":null' + extra + '}'] + [
-            f'{{"platform":{i},"age_ms":%b,"status":%b,"twist_deg":%b{extra}}}' for i in range(1, b)]
-        summary = (',"chain":{"iterations":%d,"converged":%b,"cost":%b,"at_limit":%d,"unobservable":[%b]}'
-                   if chain else "")
-        return ('{"t_s":%b,"run_s":%b,"seq":%d,"joints_deg":[' + ",".join(["[%b,%b]"] * n) + '],"platforms":['
-                + ",".join([pose] * n) + '],"g":' + pose + ',"sensors":[' + ",".join(sensors) + "]" + summary
-                + ',"latency_ms":%b,"degraded":%b,"paused":%b,"recording":%b}').encode()
-
-    def encode(self, result: Result) -> bytes:
-        """The frame message of ``result`` (``"paused": false``) as JSON bytes."""
-        frame, shape, health = result.frame, result.shape, result.health
-        chain = health is not None
-        v = self._values
-        v[0, 0] = frame.t_s
-        v[0, 1] = result.run_s
-        self._joints[:] = shape.joint_deg.reshape(-1)
-        self._xyz[:] = shape.xyz_mm
-        self._rpy[:] = shape.rpy_deg
-        self._age[:] = frame.age_ms
-        self._twist[:] = shape.twist_deg
-        if chain:
-            self._residual[:] = health.heading_residual_deg
-            v[0, -2] = health.cost
-        v[0, -1] = result.latency_ms
-        line = _core.format_rows(v, 6, True)[:-1]
-        if b"n" in line:  # nan, -nan, inf, -inf: null
-            line = line.replace(b"-nan", b"null").replace(b"nan", b"null").replace(b"-inf", b"null") \
-                .replace(b"inf", b"null")
-        fields = line.split(b",")
-        k, n = self._numbers_before_sensors, self.modules
-        args: list[Any] = [fields[0], fields[1], frame.seq, *fields[2:k]]
-        ages, twists = fields[k:k + n + 1], fields[k + n + 1:k + 2 * n + 1]
-        status, yes = self._STATUS, self._BOOL
-        if chain:
-            residuals = fields[k + 2 * n + 1:k + 3 * n + 2]
-            distrusted = health.distrusted.tolist()
-            args += (ages[0], status[frame.state[0]], residuals[0], yes[distrusted[0]])
-            for i in range(1, n + 1):
-                args += (ages[i], status[frame.state[i]], twists[i - 1], residuals[i], yes[distrusted[i]])
-            unobservable = ",".join(str(j + 1) for j in np.flatnonzero(health.unobservable)).encode()
-            args += (int(health.iterations), yes[bool(health.converged)], fields[-2], int(health.at_limit_count),
-                     unobservable)
-        else:
-            args += (ages[0], status[frame.state[0]])
-            for i in range(1, n + 1):
-                args += (ages[i], status[frame.state[i]], twists[i - 1])
-        args += (fields[-1], yes[frame.degraded], b"false", yes[result.recording])
-        return self._templates[chain] % tuple(args)
-
-
-def paused_copy(data: bytes) -> bytes:
-    """The same frame message with ``"paused": true``."""
-    return data.replace(b'"paused":false', b'"paused":true', 1)
 
 
 def _encode(obj: Any) -> bytes:
@@ -268,12 +136,14 @@ class Server:
     a string to require that token on any bind. control: called in the loop's thread with a
     command dict ({"cmd": "record", "on": true}), returns a concurrent Future of the reply
     (Pipeline.submit). status: returns extra fields for /api/status (the pipeline's figures).
+    robots: returns the robots alive on the Zenoh network for /api/robots (404 without it).
     """
 
     def __init__(self, robot: Robot, *, host: str = "127.0.0.1", port: int = 8080, rate_hz: float = 100.0,
                  max_age_ms: float = 50.0, token: str | None = None, static_dir: str | Path | None = None,
                  control: Callable[[dict], Future] | None = None,
-                 status: Callable[[], dict] | None = None) -> None:
+                 status: Callable[[], dict] | None = None,
+                 robots: Callable[[], list[dict]] | None = None) -> None:
         self.robot = robot
         self.host = host
         self.port = port
@@ -282,6 +152,7 @@ class Server:
         self.static_dir = Path(static_dir) if static_dir is not None else STATIC_DIR
         self.control = control
         self.status = status
+        self.robots = robots  # the robots alive on the Zenoh network (GET /api/robots), when Zenoh is on
         self.paused = False
         self.send_latency_ms = Window()
         self.frames_published = 0
@@ -379,13 +250,15 @@ class Server:
 
     def on_result(self, result: Result) -> None:
         """Serialise the frame once and hand it to the loop (at most one wake-up pending)."""
+        if self._loop is not None:
+            self.on_frame_json(self._encoder.encode(result), result.latency_ms, result.ready_s)
+
+    def on_frame_json(self, data: bytes, latency_ms: float, ready_s: float) -> None:
+        """Show a frame document already encoded (another process's, received by ``snakesense view``)."""
         loop = self._loop
         if loop is None:
             return
-        data = self._encoder.encode(result)
-        if result.calibration is not None:  # a live calibration's progress
-            data = data[:-1] + b',"calibration":' + _encode(result.calibration) + b"}"
-        self._pending = _Item(data, result.latency_ms, result.ready_s)
+        self._pending = _Item(data, latency_ms, ready_s)
         if not self._wake_scheduled:
             self._wake_scheduled = True
             try:
@@ -412,6 +285,7 @@ class Server:
         app.router.add_get("/api/robot", self._api_robot)
         app.router.add_get("/api/frame", self._api_frame)
         app.router.add_get("/api/status", self._api_status)
+        app.router.add_get("/api/robots", self._api_robots)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/{path:.+}", self._static)
         app.on_shutdown.append(self._on_shutdown)
@@ -497,6 +371,13 @@ class Server:
         }
         if self.status is not None:
             doc.update(self.status())
+        return web.Response(body=_encode(doc), content_type="application/json", headers={"Cache-Control": "no-store"})
+
+    async def _api_robots(self, request: web.Request) -> web.Response:
+        if self.robots is None:
+            return web.json_response({"error": "no robot list: Zenoh is not on (run --publish zenoh, "
+                                      "--source zenoh:ROBOT or snakesense view)"}, status=404)
+        doc = {"api_version": API_VERSION, "robots": self.robots()}
         return web.Response(body=_encode(doc), content_type="application/json", headers={"Cache-Control": "no-store"})
 
     # ---- WebSocket ----
