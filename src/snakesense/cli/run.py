@@ -11,9 +11,11 @@ import webbrowser
 from typing import Any, Callable, TextIO
 
 from ..live import DEFAULT_RATE_HZ, LiveRun, Pipeline, PipelineStats, Result, live
+from ..live.extras import PUBLISHERS, setup_extras
 from ..live.session import DEFAULT_HOST, DEFAULT_PORT
 from ..model import Robot
 from ..sources import DEFAULT_MAX_AGE_MS, Source
+from ..sources.zenoh import ZenohOptions
 from .common import CONVENTIONS, SOURCE_HELP, SOURCES_HELP, add_estimator_arguments, estimator_options, port, positive, stop_on_signals
 
 STATUS_TTY_S = 0.25    # the status line is redrawn this often on a terminal
@@ -207,16 +209,53 @@ def add_live_options(p: argparse.ArgumentParser, *, demo: bool) -> None:
     if not demo:
         p.add_argument("--fast", action="store_true", help="replay: sources: as fast as possible")
     p.add_argument("--quiet", action="store_true", help="no status line and no summary (the address is printed)")
+    if not demo:
+        add_network_options(p)
+
+
+def add_network_options(p: argparse.ArgumentParser) -> None:
+    """--publish, --zenoh-*, --foxglove and --mcap (docs/distributed.md)."""
+    g = p.add_argument_group("several machines, Foxglove and MCAP (docs/distributed.md)")
+    g.add_argument("--publish", choices=PUBLISHERS, help="put every frame, the raw samples and health on the "
+                   "network: zenoh: keys snakesense/ROBOT/shape, /samples, /status and a liveliness token")
+    add_zenoh_options(g)
+    g.add_argument("--foxglove", type=port, nargs="?", const=8765, metavar="PORT", help="serve /tf, the URDF, "
+                   "the frames and samples live to the Foxglove app (foxglove-sdk's WebSocket server; default "
+                   "port 8765)")
+    g.add_argument("--foxglove-host", default=DEFAULT_HOST, metavar="ADDR",
+                   help=f"address of the Foxglove server (default {DEFAULT_HOST})")
+    g.add_argument("--mcap", action="store_true", help="with --record DIR: also write DIR/run.mcap (Foxglove's "
+                   "schemas: /tf, /robot_description, /snakesense/shape, /snakesense/samples)")
+
+
+def add_zenoh_options(p: Any) -> None:
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh's own JSON5 configuration (default: Zenoh's "
+                   "defaults: peer mode, multicast scouting)")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="connect to ENDPOINT, e.g. tcp/192.168.1.10:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="listen on ENDPOINT, e.g. tcp/0.0.0.0:7447 (repeatable)")
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
+    return ZenohOptions(args.zenoh_config, tuple(args.zenoh_connect), tuple(args.zenoh_listen))
 
 
 def run(args: argparse.Namespace) -> int:
     robot = Robot.from_toml(args.robot)
     if args.calibration is not None:  # before anything is opened
         robot.with_calibration(args.calibration)
-    run_live(robot, args.source, rate_hz=args.rate, max_age_ms=args.max_age_ms, estimator=args.estimator,
-             estimator_options=estimator_options(args),
-             calibration=args.calibration, record=args.record, host=args.host, port=args.port,
-             serve=not args.no_server, open_browser=args.open, seconds=args.seconds, fast=args.fast, quiet=args.quiet)
+    extras = setup_extras(robot, args.source, publish=args.publish, zenoh=zenoh_options(args),
+                          foxglove_port=args.foxglove, foxglove_host=args.foxglove_host, record=args.record,
+                          mcap=args.mcap, rate_hz=args.rate, max_age_ms=args.max_age_ms, fast=args.fast)
+    try:
+        run_live(robot, extras.source, rate_hz=args.rate, max_age_ms=args.max_age_ms, estimator=args.estimator,
+                 estimator_options=estimator_options(args),
+                 calibration=args.calibration, record=args.record, host=args.host, port=args.port,
+                 serve=not args.no_server, open_browser=args.open, seconds=args.seconds, fast=args.fast,
+                 quiet=args.quiet, outputs=extras.outputs, on_started=extras.started)
+    finally:
+        extras.close()
     return 0
 
 

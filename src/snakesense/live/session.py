@@ -10,7 +10,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from ..estimators import make_estimator
 from ..model import Robot
@@ -40,7 +40,7 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
          calibration: str | Path | Calibration | None = None,
          record: str | None = None, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, serve: bool = True,
          seconds: float | None = None, fast: bool = False, stop: threading.Event | None = None,
-         on_started: Callable[[Pipeline, Any], None] | None = None,
+         outputs: Iterable[Any] = (), on_started: Callable[[Pipeline, Any], None] | None = None,
          on_source_ended: Callable[[Pipeline, Any], None] | None = None,
          estimator_options: dict[str, Any] | None = None) -> LiveRun:
     """Run the pipeline on ``source`` (a URI or an open Source, closed at the end) until ``stop``
@@ -52,7 +52,8 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
     called once everything is set up, before the first cycle (the command line prints its
     banner there; benchmarks and tests look inside). ``calibration``: a calibration file (or
     Calibration) applied to the robot's sensor mountings; one made for another robot is an error.
-    estimator_options: the estimator's keyword arguments (the chain's heading, ...).
+    estimator_options: the estimator's keyword arguments (the chain's heading, ...). outputs: more
+    pipeline outputs (on_result, close), before the server's; closed with the pipeline.
     """
     stop = stop if stop is not None else threading.Event()
     if calibration is not None:  # before anything is opened: a file for another robot is an error
@@ -72,6 +73,7 @@ def live(robot: Robot, source: str | Source, *, rate_hz: float = DEFAULT_RATE_HZ
         record_root = Path(record).parent if record is not None else Path(".")
         pipeline = Pipeline(robot, src, rate_hz=rate_hz, max_age_ms=max_age_ms, estimator=estimator,
                             record_root=record_root, estimator_options=estimator_options)
+        pipeline.outputs.extend(outputs)
         if serve:
             from .server import Server  # aiohttp: only when serving
 

@@ -12,6 +12,7 @@ Every source is chosen by a URI-like string, the ``--source`` of the command lin
                                       in real time, or as fast as possible with ``fast=True``
     sim[:MOTION]                      the simulated WT901 network of the robot (snakesense.sim.source;
                                       MOTION: random, sweep, arbitrary, still or csv:FILE)
+    zenoh:ROBOT                       a remote robot's raw samples over Zenoh (snakesense.sources.zenoh)
 
 The registry (``SOURCES``) maps each scheme to the module and function that open it, imported
 on first use the way python-can finds its interfaces: a source module imports the interface
@@ -35,8 +36,9 @@ SOURCES: dict[str, tuple[str, str]] = {
     "serial": ("snakesense.sources.serialport", "open_serial_source"),
     "replay": ("snakesense.sources.replay", "open_replay_source"),
     "sim": ("snakesense.sim.source", "open_sim_source"),
+    "zenoh": ("snakesense.sources.zenoh", "open_zenoh_source"),
 }
-USAGE = "can:INTERFACE:CHANNEL[@BITRATE], serial:PORT[,PORT...], replay:FILE or sim[:MOTION]"
+USAGE = "can:INTERFACE:CHANNEL[@BITRATE], serial:PORT[,PORT...], replay:FILE, sim[:MOTION] or zenoh:ROBOT"
 
 
 def open_source(uri: str, robot: Robot, *, fast: bool = False, **opts: Any) -> Source:
