@@ -1,0 +1,277 @@
+"""Zenoh between processes (snakesense.sources.zenoh, snakesense.live.zenoh, snakesense.io.samples),
+on loopback only: every session has explicit tcp/127.0.0.1 endpoints and multicast scouting off,
+so nothing leaves the machine."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+
+from snakesense.io.samples import SampleCodecError, decode_samples, encode_samples  # noqa: E402
+from snakesense.sources import Sample, SourceError, open_source  # noqa: E402
+from snakesense.sources.zenoh import ZenohOptions, check_robot_name, release_session, shared_session  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+ROBOT = REPO / "examples" / "python-n4.toml"
+MOTION = REPO / "examples" / "python-n4-motion.csv"
+GONE_WITHIN_S = 2.0   # a publisher killed with SIGKILL is gone from liveliness within this (docs/distributed.md)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def zconf(tmp_path: Path) -> Path:
+    """A Zenoh configuration with multicast scouting off (nothing may leave this machine)."""
+    path = tmp_path / "loopback.json5"
+    path.write_text("{ scouting: { multicast: { enabled: false } } }\n")
+    return path
+
+
+def short_motion(tmp_path: Path, rows: int = 200) -> Path:
+    lines = MOTION.read_text().splitlines()[: rows + 1]
+    path = tmp_path / "motion.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def robot_named(tmp_path: Path, name: str) -> Path:
+    text = ROBOT.read_text()
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'name = "{name}"\n' + "\n".join(l for l in text.splitlines() if not l.startswith("name")) + "\n")
+    return path
+
+
+def snakesense(*args: str) -> list[str]:
+    return [sys.executable, "-m", "snakesense", *map(str, args)]
+
+
+def loopback(zconf: Path, *, listen: int | None = None, connect: int | None = None) -> list[str]:
+    args = ["--zenoh-config", str(zconf), "--zenoh-listen", f"tcp/127.0.0.1:{listen or 0}"]
+    if connect is not None:
+        args += ["--zenoh-connect", f"tcp/127.0.0.1:{connect}"]
+    return args
+
+
+def session_options(zconf: Path, port: int) -> ZenohOptions:
+    return ZenohOptions(str(zconf), listen=(f"tcp/127.0.0.1:{port}",))
+
+
+def read_shape_csv(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+# ---- the samples encoding ----
+
+def test_samples_codec_is_exact_and_rejects_garbage():
+    samples = [Sample(1.25 + i * 1e-7, i, "euler", (0.1 * i, -2.5, 179.9945068359375), i * 50 % 256, i % 8)
+               for i in range(5)]
+    samples += [Sample(3.0, 1, "quaternion", (0.5, -0.5, 0.5, -0.5), None, 0),
+                Sample(math.pi, 2, "gyro", (1e-300, -0.0, 2000.0), 255, 1), Sample(4.0, 64, "accel", (0.0, 0, 16), None, 0)]
+    data = encode_samples(samples, 7, sent_s=2.5)
+    assert len(data) == 20 + 44 * len(samples)
+    batch = decode_samples(data)
+    assert (batch.seq, batch.sent_s, batch.end) == (7, 2.5, False)
+    assert [Sample(*r) for r in batch.records] == samples
+    assert decode_samples(encode_samples([], 3, end=True)).end
+    for bad, why in [(b"", "header"), (b"XXXX" + data[4:], "magic"), (data[:-1], "bytes"),
+                     (data[:4] + b"\x09" + data[5:], "version"), (data[:20 + 9] + b"\x7c" + data[30:], "kind")]:
+        with pytest.raises(SampleCodecError, match=why):
+            decode_samples(bad)
+
+
+def test_robot_names_must_be_key_chunks(zconf):
+    assert check_robot_name("python-n4") == "python-n4"
+    for bad in ("", "a/b", "a*", "$x", " a"):
+        with pytest.raises(ValueError, match="Zenoh key chunk"):
+            check_robot_name(bad)
+    with pytest.raises(SourceError, match="missing ROBOT"):
+        open_source("zenoh:", None)
+    with pytest.raises(SourceError, match="Zenoh key chunk"):
+        open_source("zenoh:a/b", None)
+
+
+def test_cli_zenoh_errors_exit_2(tmp_path, zconf):
+    missing = subprocess.run(snakesense("run", ROBOT, "--source", "replay:" + str(MOTION), "--no-server",
+                                        "--publish", "zenoh", "--zenoh-config", tmp_path / "nope.json5"),
+                             capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 2 and "Zenoh configuration file not found" in missing.stderr
+    port = free_port()
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", port))
+        taken.listen()
+        busy = subprocess.run(snakesense("run", ROBOT, "--source", "replay:" + str(MOTION), "--no-server",
+                                         "--publish", "zenoh", *loopback(zconf, listen=port)),
+                              capture_output=True, text=True, timeout=60)
+    assert busy.returncode == 2 and "cannot open a Zenoh session" in busy.stderr
+
+
+# ---- two processes ----
+
+def test_replay_received_frame_for_frame_with_g(tmp_path, zconf):
+    port = free_port()
+    session = shared_session(session_options(zconf, port))
+    got: list[bytes] = []
+    encodings = set()
+
+    def on_frame(sample):
+        got.append(sample.payload.to_bytes())
+        encodings.add(str(sample.encoding))
+
+    sub = session.declare_subscriber("snakesense/python-n4/shape", on_frame)
+    try:
+        motion = short_motion(tmp_path)
+        subprocess.run(snakesense("run", ROBOT, "--source", f"replay:{motion}", "--no-server", "--quiet",
+                                  "--publish", "zenoh", "--record", tmp_path / "rec", *loopback(zconf, connect=port)),
+                       check=True, timeout=60)
+        time.sleep(0.3)
+    finally:
+        sub.undeclare()
+        release_session(session)
+    rows = read_shape_csv(tmp_path / "rec" / "shape.csv")
+    frames = [json.loads(d) for d in got]
+    assert encodings == {"application/json;snakesense.Frame/1"}
+    assert [f["seq"] for f in frames] == list(range(len(frames)))  # frame for frame, in order
+    assert len(frames) == len(rows) > 150
+    for f, row in zip(frames, rows):
+        assert f["t_s"] == float(row["t_s"])
+        assert f["g"]["xyz_mm"] == [float(row["g_x_mm"]), float(row["g_y_mm"]), float(row["g_z_mm"])]
+        assert f["g"]["rpy_deg"] == [float(row["g_roll_deg"]), float(row["g_pitch_deg"]), float(row["g_yaw_deg"])]
+
+
+def test_late_subscriber_gets_the_newest_frame_and_the_robot(tmp_path, zconf):
+    port = free_port()
+    publisher = subprocess.Popen(snakesense("run", ROBOT, "--source", f"replay:{MOTION}", "--no-server", "--quiet",
+                                            "--publish", "zenoh", "--seconds", "15", *loopback(zconf, listen=port)))
+    session = shared_session(ZenohOptions(str(zconf), connect=(f"tcp/127.0.0.1:{port}",),
+                                          listen=("tcp/127.0.0.1:0",)))
+    try:
+        from zenoh import ext
+
+        deadline = time.monotonic() + 20
+        while not list(session.liveliness().get("snakesense/python-n4", timeout=1.0)):
+            assert time.monotonic() < deadline and publisher.poll() is None
+        time.sleep(1.5)  # the robot has been publishing for a while: ~150 frames
+        first: list[tuple[float, dict]] = []
+        subscribed = time.monotonic()
+        sub = ext.declare_advanced_subscriber(
+            session, "snakesense/python-n4/shape",
+            lambda s: first.append((time.monotonic(), json.loads(s.payload.to_bytes()))),
+            history=ext.HistoryConfig(detect_late_publishers=True, max_samples=1))
+        while not first and time.monotonic() < subscribed + 5:
+            time.sleep(0.001)
+        sub.undeclare()
+        assert first, "no frame reached the late subscriber"
+        waited_s, frame = first[0]
+        assert frame["seq"] > 100            # the newest frame, not the first ones
+        assert waited_s - subscribed < 0.5   # from the cache at once, not the next put 10 ms later by luck
+        replies = [r.ok for r in session.get("snakesense/python-n4/robot", timeout=5.0) if r.ok is not None]
+        doc = json.loads(replies[0].payload.to_bytes())
+        assert (doc["name"], doc["modules"], doc["api_version"]) == ("python-n4", 4, 1)
+    finally:
+        publisher.kill()
+        publisher.wait(30)
+        release_session(session)
+
+
+def test_sigkill_shows_the_robot_gone(tmp_path, zconf):
+    from snakesense.live.zenoh import RobotDirectory
+
+    port = free_port()
+    directory = RobotDirectory(session_options(zconf, port))
+    publisher = subprocess.Popen(snakesense("run", ROBOT, "--source", f"replay:{MOTION}", "--no-server", "--quiet",
+                                            "--publish", "zenoh", "--seconds", "30", *loopback(zconf, connect=port)))
+    try:
+        deadline = time.monotonic() + 20
+        while directory.names() != ["python-n4"]:
+            assert time.monotonic() < deadline and publisher.poll() is None
+            time.sleep(0.02)
+        deadline = time.monotonic() + 10
+        while (directory.robots()[0]["status"] or {}).get("frames", 0) < 10:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        robots = directory.robots()
+        assert robots[0]["key"] == "snakesense/python-n4" and robots[0]["status"]["state"] == "running"
+        killed = time.monotonic()
+        os.kill(publisher.pid, signal.SIGKILL)
+        while directory.names():
+            assert time.monotonic() - killed < GONE_WITHIN_S, "the killed robot still shows alive"
+            time.sleep(0.005)
+    finally:
+        publisher.kill()
+        publisher.wait(30)
+        directory.close()
+
+
+def test_three_robots_keep_their_streams_apart(tmp_path, zconf):
+    port = free_port()
+    session = shared_session(session_options(zconf, port))
+    got: dict[str, list[dict]] = {}
+    lock = threading.Lock()
+
+    def on_frame(sample):
+        with lock:
+            got.setdefault(str(sample.key_expr), []).append(json.loads(sample.payload.to_bytes()))
+
+    sub = session.declare_subscriber("snakesense/*/shape", on_frame)
+    names = ["alpha", "beta", "gamma"]
+    procs = []
+    try:
+        for k, name in enumerate(names):  # different robots: different rows of the motion, different lengths
+            rows = MOTION.read_text().splitlines()
+            m = tmp_path / f"{name}.csv"
+            m.write_text("\n".join([rows[0]] + rows[1 + 300 * k: 1 + 300 * k + 150 + 25 * k]) + "\n")
+            procs.append(subprocess.Popen(snakesense(
+                "run", robot_named(tmp_path, name), "--source", f"replay:{m}", "--no-server", "--quiet",
+                "--publish", "zenoh", "--record", tmp_path / name, *loopback(zconf, connect=port))))
+        for p in procs:
+            assert p.wait(60) == 0
+        time.sleep(0.3)
+    finally:
+        for p in procs:
+            p.kill()
+        sub.undeclare()
+        release_session(session)
+    assert sorted(got) == [f"snakesense/{n}/shape" for n in names]
+    for name in names:
+        frames, rows = got[f"snakesense/{name}/shape"], read_shape_csv(tmp_path / name / "shape.csv")
+        assert [f["seq"] for f in frames] == list(range(len(rows)))
+        assert [f["g"]["xyz_mm"][2] for f in frames] == [float(r["g_z_mm"]) for r in rows]
+
+
+def test_remote_source_equals_the_local_result(tmp_path, zconf):
+    """Samples published by one process, the shape computed in another: the same rows as locally."""
+    port = free_port()
+    motion = short_motion(tmp_path, 300)
+    consumer = subprocess.Popen(snakesense("run", ROBOT, "--source", "zenoh:python-n4", "--fast", "--no-server",
+                                           "--quiet", "--record", tmp_path / "remote", *loopback(zconf, listen=port)),
+                                stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        subprocess.run(snakesense("run", ROBOT, "--source", f"replay:{motion}", "--no-server", "--quiet", "--publish",
+                                  "zenoh", *loopback(zconf, connect=port)), check=True, timeout=60)
+        assert consumer.wait(30) == 0, consumer.stderr.read()
+    finally:
+        consumer.kill()
+    subprocess.run(snakesense("run", ROBOT, "--source", f"replay:{motion}", "--fast", "--no-server", "--quiet",
+                              "--record", tmp_path / "local"), check=True, timeout=60)
+    for name in ("angles.csv", "shape.csv"):
+        remote, local = (tmp_path / "remote" / name).read_bytes(), (tmp_path / "local" / name).read_bytes()
+        assert remote == local and remote.count(b"\n") == 300
