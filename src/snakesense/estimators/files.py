@@ -1,18 +1,21 @@
-"""An estimator over a whole file: ANGLES.csv in, SHAPE.csv out, streamed chunk by chunk
-(``snakesense shape``; formats: docs/formats.md). The chain estimator runs the rows in order, each
-warm-started from the one before, across chunks, and adds its health columns."""
+"""An estimator over a whole file: angles in (ANGLES.csv or .parquet), the shape out (SHAPE.csv, .parquet
+or .mcap by the output's suffix), streamed chunk by chunk (``snakesense shape``; formats: docs/formats.md).
+The chain estimator runs the rows in order, each warm-started from the one before, across chunks, and
+adds its health columns."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import IO, Any, Callable
 
 import numpy as np
 
 from ..io.atomic import atomic_output
 from ..io.csv import CsvError, ShapeWriter, read_angles
+from ..io.mcap import MCAP_SUFFIX
+from ..io.parquet import PARQUET_SUFFIX
 from ..model import Robot, Shape
 from . import make_estimator
 
@@ -64,6 +67,57 @@ class ShapeStats:
         self.iterations += int(np.sum(health.iterations))
 
 
+SHAPE_SUFFIXES = (".csv", PARQUET_SUFFIX, MCAP_SUFFIX)
+
+
+def open_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> Any:
+    """An angles file in chunks by its suffix: .parquet (io.parquet) or ANGLES.csv (io.csv)."""
+    if Path(path).suffix.lower() == PARQUET_SUFFIX:
+        from ..io.parquet import read_angles_parquet
+
+        return read_angles_parquet(path, robot, chunk_rows)
+    return read_angles(path, robot, chunk_rows)
+
+
+class _ShapeOutput:
+    """The shape output by suffix: write(t_s, shape, angles) per chunk, close() before the rename."""
+
+    def __init__(self, path: str | Path, out: IO[bytes], robot: Robot, kind: str, chain: bool = False):
+        suffix = Path(path).suffix.lower()
+        self.kind = kind
+        self.csv = False
+        if suffix == PARQUET_SUFFIX:
+            from ..io.parquet import ShapeParquetWriter
+
+            self.writer: Any = ShapeParquetWriter(out, robot)
+        elif suffix == MCAP_SUFFIX:
+            from ..io.mcap import McapLog
+
+            self.writer = McapLog(robot, out)
+        else:
+            self.writer = ShapeWriter(out, robot, chain=chain)
+            self.csv = True
+
+    def write(self, t_s: np.ndarray, shape: Shape, angles: np.ndarray, health: Any = None) -> None:
+        if hasattr(self.writer, "write_table"):  # MCAP: the angles as samples, the shape as frames and /tf
+            self.writer.write_table(t_s, angles, shape, self.kind)
+        elif self.csv:
+            self.writer.write(t_s, shape, health)
+        else:
+            self.writer.write(t_s, shape)
+
+    def close(self) -> None:
+        if hasattr(self.writer, "close"):
+            self.writer.close()
+
+
+def shape_writer(path: str | Path, out: IO[bytes], robot: Robot, kind: str = "euler",
+                 chain: bool = False) -> _ShapeOutput:
+    """The writer of SHAPE rows for ``path``'s suffix (.csv, .parquet, .mcap) into the open file ``out``
+    (``chain``: with the chain estimator's health columns; CSV only so far)."""
+    return _ShapeOutput(path, out, robot, kind, chain)
+
+
 def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
               progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 20000,
               estimator: str = "direct", options: dict[str, Any] | None = None) -> ShapeStats:
@@ -79,9 +133,9 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     est = make_estimator(estimator, robot, **(options or {}))
     stats = ShapeStats(estimator=est.name)
     start = time.perf_counter()
-    with read_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out:
+    with open_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out:
         report("rows", 0, reader.rows_total_estimate)
-        writer = ShapeWriter(out, robot, chain=est.health is not None)
+        writer = shape_writer(output_path, out, robot, reader.kind, chain=est.health is not None)
         chunks = iter(reader)
         while True:
             t0 = time.perf_counter()
@@ -99,10 +153,11 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
                 stats.add_health(health)
             t2 = time.perf_counter()
             stats.compute_s += t2 - t1
-            writer.write(chunk.t_s, shape, health)
+            writer.write(chunk.t_s, shape, chunk.angles, health)
             stats.write_s += time.perf_counter() - t2
             report("rows", stats.rows, reader.rows_total_estimate)
         t0 = time.perf_counter()
+        writer.close()
     stats.write_s += time.perf_counter() - t0  # flush, fsync and rename
     stats.seconds = time.perf_counter() - start
     return stats

@@ -25,6 +25,7 @@ import numpy as np
 from ..io.atomic import atomic_output
 from ..io.canlog import CAN_LOG_SUFFIXES, CountingReader, can_log_messages
 from ..io.csv import angles_header, format_csv_rows
+from ..io.mcap import MCAP_SUFFIX
 from ..io.wt901capture import WT901_SUFFIXES
 from ..model import Robot
 from . import open_source
@@ -74,6 +75,8 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be a positive number, got {seconds}")
     stop = stop if stop is not None else threading.Event()
+    if suffix == MCAP_SUFFIX:
+        return _record_mcap(source, output, seconds, robot or any_robot(), fast, started, stop)
     if scheme == "serial":
         if suffix != ".wt901":
             raise ValueError(f"{output}: a serial source records a WT901 capture, name it *.wt901")
@@ -132,6 +135,38 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
             logger.stop()
         finally:
             close()
+    stats.seconds = time.monotonic() - start
+    return stats
+
+
+def _record_mcap(source: str, output: Path, seconds: float | None, robot: Robot, fast: bool,
+                 started: Callable[[], None] | None, stop: threading.Event) -> RecordStats:
+    """Any source's decoded samples -> an MCAP file's /snakesense/samples (snakesense.io.mcap), one batch
+    per read; the file is finished on every stop."""
+    from ..io.mcap import McapLog
+
+    stats = RecordStats()
+    src = open_source(source, robot, fast=fast)
+    start = time.monotonic()
+    deadline = math.inf if seconds is None else start + seconds
+    try:
+        log = McapLog(robot, output)
+    except BaseException:
+        src.close()
+        raise
+    try:
+        if started is not None:
+            started()
+        while not stop.is_set() and not src.ended and time.monotonic() < deadline:
+            batch = src.read(min(0.1, max(0.0, deadline - time.monotonic())))
+            log.write_samples(batch)
+            stats.frames += len(batch)
+        stats.counters = dict(src.counters)
+    finally:
+        try:
+            log.close()
+        finally:
+            src.close()
     stats.seconds = time.monotonic() - start
     return stats
 
@@ -234,9 +269,9 @@ def convert(capture: str | Path, robot: Robot, output: str | Path, *, rate_hz: f
     """
     report = progress if progress is not None else (lambda stage, done, total: None)
     path = _strip_replay(capture)
-    if path.suffix.lower() not in CAN_LOG_SUFFIXES + WT901_SUFFIXES:
-        raise ValueError(f"{path}: convert takes a CAN log ({', '.join(CAN_LOG_SUFFIXES)}) or a WT901 capture "
-                         f"({', '.join(WT901_SUFFIXES)})")
+    if path.suffix.lower() not in CAN_LOG_SUFFIXES + WT901_SUFFIXES + (MCAP_SUFFIX,):
+        raise ValueError(f"{path}: convert takes a CAN log ({', '.join(CAN_LOG_SUFFIXES)}), a WT901 capture "
+                         f"({', '.join(WT901_SUFFIXES)}) or an MCAP file ({MCAP_SUFFIX})")
     if Path(output).resolve() == path.resolve():
         raise ValueError(f"{output}: the output would overwrite the input")
     assembler = FrameAssembler(robot, rate_hz, max_age_ms)

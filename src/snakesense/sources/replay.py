@@ -1,6 +1,7 @@
 """``replay:FILE`` sources: a recording played back in real time or as fast as possible
 (``fast=True``): a python-can log (.log candump -L, .asc, .blf, .trc), a WT901 byte capture
-(.wt901, or one sensor's raw bytes .bin) or an angles CSV (.csv).
+(.wt901, or one sensor's raw bytes .bin), an angles CSV (.csv) or the samples of an MCAP file (.mcap,
+snakesense.io.mcap).
 """
 
 from __future__ import annotations
@@ -14,12 +15,13 @@ from typing import Any, Iterator
 from .. import _core
 from ..io.canlog import CAN_LOG_SUFFIXES, CountingReader, can_log_messages
 from ..io.csv import read_angles
+from ..io.mcap import MCAP_SUFFIX, mcap_sample_batches
 from ..io.wt901capture import MAGIC, WT901_SUFFIXES, _RECORD, open_capture
 from ..model import Robot
 from .base import PACKET_KINDS, Sample, Source, SourceError
 from .can import CanDecoder
 
-REPLAY_SUFFIXES = CAN_LOG_SUFFIXES + WT901_SUFFIXES + (".csv",)
+REPLAY_SUFFIXES = CAN_LOG_SUFFIXES + WT901_SUFFIXES + (".csv", MCAP_SUFFIX)
 
 
 class ReplaySource(Source):
@@ -65,6 +67,9 @@ class ReplaySource(Source):
         if suffix == ".csv":
             self._reader = read_angles(path, robot)
             self._batches: Iterator[list[Sample]] = self._csv_batches()
+        elif suffix == MCAP_SUFFIX:
+            self._counters.update(platform_beyond_robot=0)
+            self._batches = self._mcap_batches()
         elif suffix in WT901_SUFFIXES:
             self._capture = open_capture(path)
             self._counters.update(other_packets=0, platform_beyond_robot=0)
@@ -113,6 +118,15 @@ class ReplaySource(Source):
             for chunk in self._reader:
                 for t_s, angles in zip(chunk.t_s.tolist(), chunk.angles.tolist()):
                     yield [Sample(t_s, i, kind, tuple(a), None, 0) for i, a in enumerate(angles)]
+
+    def _mcap_batches(self) -> Iterator[list[Sample]]:
+        sensors = self.robot.sensor_count
+        for batch in mcap_sample_batches(self.path):
+            out = [Sample(*r) for r in batch.records if r[1] < sensors]
+            if len(out) != len(batch.records):
+                self._count("platform_beyond_robot", len(batch.records) - len(out))
+            if out:
+                yield out
 
     def _wt901_batches(self) -> Iterator[list[Sample]]:
         sensors = self.robot.sensor_count

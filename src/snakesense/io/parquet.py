@@ -1,0 +1,167 @@
+"""Parquet and Arrow tables: ANGLES and SHAPE with the columns of the CSVs (docs/formats.md), every column
+float64, ``t_s`` first. For pandas, polars, DuckDB and friends; through pyarrow.
+
+    shape_to_arrow(t_s, shape)             a batch Shape -> pyarrow.Table (SHAPE columns)
+    angles_to_arrow(robot, t_s, euler)     sensor angles -> pyarrow.Table (ANGLES columns)
+    angles_from_arrow(table, robot)        a table (pyarrow, or anything pyarrow.table() takes: a pandas
+                                           or polars frame, a dict of columns) -> t_s, angles, kind
+    read_angles_parquet(path, robot)       an angles file in chunks (the AnglesReader interface)
+    ShapeParquetWriter(file, robot)        SHAPE rows written batch by batch
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import IO, Any, Iterator
+
+import numpy as np
+
+from ..model import Robot, Shape
+from .csv import AnglesChunk, CsvError, angles_header, euler_columns, quaternion_columns, shape_columns, shape_table
+
+PARQUET_SUFFIX = ".parquet"
+
+
+def _table(columns: list[str], values: np.ndarray) -> Any:
+    import pyarrow as pa
+
+    values = np.asarray(values, dtype=np.float64)
+    return pa.Table.from_arrays([pa.array(values[:, k]) for k in range(values.shape[1])], names=columns)
+
+
+def shape_to_arrow(t_s: np.ndarray, shape: Shape) -> Any:
+    """The SHAPE table of a batch Shape (robot.shape on T frames) at times t_s (T,), as a pyarrow.Table."""
+    names = ["t_s"] + shape_columns(Robot(shape.modules))[1:]
+    return _table(names, shape_table(t_s, shape))
+
+
+def angles_to_arrow(robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray) -> Any:
+    """The ANGLES table (t_s, s0_roll_deg, ...) of Euler angles (T, n+1, 3), as a pyarrow.Table."""
+    t_s = np.asarray(t_s, dtype=np.float64)
+    euler = np.asarray(euler_deg, dtype=np.float64).reshape(len(t_s), -1)
+    return _table(angles_header(robot), np.column_stack([t_s, euler]))
+
+
+def _columns_for(names: list[str], robot: Robot, where: str) -> tuple[str, list[str], int]:
+    if "t_s" not in names:
+        raise CsvError(f"{where}: missing column 't_s' (time in seconds)")
+    euler, quaternion = euler_columns(robot), quaternion_columns(robot)
+    if all(c in names for c in euler):
+        return "euler", euler, 3
+    if all(c in names for c in quaternion):
+        return "quaternion", quaternion, 4
+    missing = next(c for c in euler if c not in names)
+    raise CsvError(f"{where}: missing column '{missing}' (or the quaternion columns si_qw, si_qx, si_qy, si_qz "
+                   f"of every sensor); robot '{robot.name}' has {robot.sensor_count} sensors")
+
+
+def _numbers(batch: Any, columns: list[str], where: str, first_row: int) -> np.ndarray:
+    """The columns of a record batch as a (rows, columns) float64 array; CsvError names a bad cell."""
+    import pyarrow as pa
+
+    out = np.empty((batch.num_rows, len(columns)))
+    for k, name in enumerate(columns):
+        col = batch.column(name)
+        if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)):
+            raise CsvError(f"{where}: column '{name}' has type {col.type}; numbers are expected")
+        if col.null_count:
+            row = first_row + int(np.flatnonzero(np.asarray(col.is_null()))[0])
+            raise CsvError(f"{where}: row {row}: column '{name}' is null; a number is expected")
+        values = col.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row = first_row + int(np.flatnonzero(bad)[0])
+            raise CsvError(f"{where}: row {row}: column '{name}' is {values[bad][0]}; a finite number is expected")
+        out[:, k] = values
+    return out
+
+
+def angles_from_arrow(table: Any, robot: Robot, where: str = "<table>") -> tuple[np.ndarray, np.ndarray, str]:
+    """(t_s (T,), angles (T, n+1, 3|4), kind "euler"|"quaternion") of an angles table with the ANGLES
+    columns (any order, other columns ignored); a pandas or polars frame works as well."""
+    import pyarrow as pa
+
+    if not isinstance(table, pa.Table):
+        table = table.to_arrow() if hasattr(table, "to_arrow") else pa.table(table)
+    kind, sensor_columns, width = _columns_for(table.column_names, robot, where)
+    values = _numbers(table, ["t_s"] + sensor_columns, where, 1)
+    angles = np.ascontiguousarray(values[:, 1:]).reshape(len(values), robot.sensor_count, width)
+    if kind == "quaternion":
+        angles /= np.linalg.norm(angles, axis=-1, keepdims=True)
+    return np.ascontiguousarray(values[:, 0]), angles, kind
+
+
+class ParquetAnglesReader:
+    """An angles Parquet file read in chunks: ``kind``, ``columns``, ``rows_total_estimate`` and AnglesChunk
+    items like snakesense.io.csv.AnglesReader; a chunk's ``line`` is the row number (from 1)."""
+
+    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.path = str(path)
+        self.robot = robot
+        self.chunk_rows = int(chunk_rows)
+        try:
+            self._file = pq.ParquetFile(self.path)
+        except FileNotFoundError:
+            raise CsvError(f"{self.path}: angles file not found") from None
+        except (pa.ArrowInvalid, OSError) as e:
+            raise CsvError(f"{self.path}: not a Parquet file: {e}") from None
+        self.kind, sensor_columns, self._width = _columns_for(self._file.schema_arrow.names, robot, self.path)
+        self.columns = ["t_s"] + sensor_columns
+        self.rows_total_estimate = self._file.metadata.num_rows
+
+    def __iter__(self) -> Iterator[AnglesChunk]:
+        row = 1
+        for batch in self._file.iter_batches(batch_size=self.chunk_rows, columns=self.columns):
+            values = _numbers(batch, self.columns, self.path, row)
+            angles = np.ascontiguousarray(values[:, 1:]).reshape(len(values), self.robot.sensor_count, self._width)
+            if self.kind == "quaternion":
+                angles /= np.linalg.norm(angles, axis=-1, keepdims=True)
+            yield AnglesChunk(np.ascontiguousarray(values[:, 0]), angles, np.arange(row, row + len(values)))
+            row += len(values)
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "ParquetAnglesReader":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def read_angles_parquet(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> ParquetAnglesReader:
+    return ParquetAnglesReader(path, robot, chunk_rows)
+
+
+class ShapeParquetWriter:
+    """SHAPE rows to a Parquet file (a path or a binary file), batch by batch (``write``), zstd; ``close``."""
+
+    def __init__(self, file: str | Path | IO[bytes], robot: Robot):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.robot = robot
+        self.rows = 0
+        self._columns = shape_columns(robot)
+        schema = pa.schema([(c, pa.float64()) for c in self._columns])
+        self._writer = pq.ParquetWriter(file if not isinstance(file, Path) else str(file), schema, compression="zstd")
+
+    def write(self, t_s: np.ndarray, shape: Shape) -> None:
+        if shape.modules != self.robot.modules:
+            raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
+        self._writer.write_table(_table(self._columns, shape_table(t_s, shape)))
+        self.rows += len(t_s)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+def write_angles_parquet(file: str | Path | IO[bytes], robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray) -> None:
+    """An ANGLES table as a Parquet file (zstd)."""
+    import pyarrow.parquet as pq
+
+    pq.write_table(angles_to_arrow(robot, t_s, euler_deg), file if not isinstance(file, Path) else str(file),
+                   compression="zstd")
