@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 import threading
 import time
 from typing import Any, Callable
@@ -27,6 +28,7 @@ from .background import BackgroundOutput, FrameCopy
 from .server import API_VERSION, robot_description
 
 STATUS_PERIOD_S = 1.0
+_READY = struct.Struct("<d")  # a frame's attachment: its result's ready time, the publisher's time.monotonic()
 
 
 class ZenohPublisher(BackgroundOutput):
@@ -67,7 +69,7 @@ class ZenohPublisher(BackgroundOutput):
                                      cache=ext.CacheConfig(SAMPLES_CACHE),
                                      sample_miss_detection=ext.MissDetectionConfig(heartbeat=HEARTBEAT_S,
                                                                                    sporadic_heartbeat=None),
-                                     congestion_control=CongestionControl.BLOCK)
+                                     congestion_control=CongestionControl.DROP)  # a slow peer must not stall
             self._status = advanced("status", self._json, cache=ext.CacheConfig(1))
             self._entities.append(self.session.declare_queryable(robot_key(self.name, "robot"), self._on_query))
             self._entities.append(self.session.liveliness().declare_token(robot_key(self.name)))
@@ -84,7 +86,7 @@ class ZenohPublisher(BackgroundOutput):
     def handle_frame(self, f: FrameCopy) -> None:
         data = self._encoder.encode_parts(f.t_s, f.seq, f.shape, f.age_ms, f.state, f.latency_ms, f.degraded,
                                           f.recording)
-        self._shape.put(data)
+        self._shape.put(data, attachment=_READY.pack(f.ready_s))
         self.frames_published += 1
         self.bytes_published += len(data)
 

@@ -6,7 +6,8 @@ Key space (ROBOT is the robot file's ``name``):
 
     snakesense/ROBOT             liveliness token: the robot is publishing (gone when its process is)
     snakesense/ROBOT/shape       every frame: the /api/frame JSON (docs/api.md), encoding
-                                 application/json;snakesense.Frame/1; the newest is kept for late joiners
+                                 application/json;snakesense.Frame/1; the newest is kept for late joiners;
+                                 attachment: float64 LE, the result's ready time (publisher's monotonic clock)
     snakesense/ROBOT/samples     the raw samples as read, one batch per pipeline cycle, in the binary
                                  encoding of snakesense.io.samples (docs/formats.md)
     snakesense/ROBOT/status      health once a second and at the end: JSON (docs/distributed.md)
