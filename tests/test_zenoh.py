@@ -275,3 +275,33 @@ def test_remote_source_equals_the_local_result(tmp_path, zconf):
     for name in ("angles.csv", "shape.csv"):
         remote, local = (tmp_path / "remote" / name).read_bytes(), (tmp_path / "local" / name).read_bytes()
         assert remote == local and remote.count(b"\n") == 300
+
+
+def test_view_serves_a_remote_robot_and_lists_robots(tmp_path, zconf):
+    import urllib.request
+
+    port, http = free_port(), free_port()
+    publisher = subprocess.Popen(snakesense("run", ROBOT, "--source", f"replay:{MOTION}", "--no-server", "--quiet",
+                                            "--publish", "zenoh", "--seconds", "20", *loopback(zconf, listen=port)))
+    viewer = subprocess.Popen(snakesense("view", "--port", http, *loopback(zconf, connect=port)),
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                frame = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{http}/api/frame", timeout=2).read())
+                break
+            except OSError:
+                assert time.monotonic() < deadline and viewer.poll() is None
+                time.sleep(0.1)
+        robot = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{http}/api/robot", timeout=2).read())
+        robots = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{http}/api/robots", timeout=2).read())
+        assert robot["name"] == "python-n4" and len(frame["joints_deg"]) == 4
+        assert [r["name"] for r in robots["robots"]] == ["python-n4"]
+        viewer.send_signal(signal.SIGTERM)
+        assert viewer.wait(20) == 0
+        assert "frames shown" in viewer.stderr.read()
+    finally:
+        viewer.kill()
+        publisher.kill()
+        publisher.wait(30)

@@ -2,7 +2,7 @@
 (its arguments) and ``run(args) -> int`` (calling the packages that do the work). Only this
 package parses arguments or prints status lines.
 
-    shape urdf record convert sensors run demo wt901 simulate validate calibrate check
+    shape urdf record convert sensors run view demo wt901 simulate validate calibrate check
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from typing import Sequence
 from .._version import __version__
 from ..io.csv import CsvError
 from ..model import RobotFileError
-from . import calibrate, check, convert, demo, record, run, sensors, shape, simulate, urdf, validate, wt901
+from . import calibrate, check, convert, demo, record, run, sensors, shape, simulate, urdf, validate, view, wt901
 from .common import CONVENTIONS, describe_error
 
 # In the order of `snakesense --help`.
-COMMANDS = (shape, urdf, record, convert, sensors, run, demo, wt901, simulate, validate, calibrate, check)
+COMMANDS = (shape, urdf, record, convert, sensors, run, view, demo, wt901, simulate, validate, calibrate, check)
 
 
 def build_parser() -> argparse.ArgumentParser:

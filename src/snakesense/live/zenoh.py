@@ -293,3 +293,45 @@ def _latency_ms(data: bytes) -> float:
         return float(data[k + 13:end])
     except ValueError:
         return math.nan
+
+
+def view(name: str | None, options: ZenohOptions | None = None, *, host: str = "127.0.0.1", port: int = 8080,
+         stop: threading.Event | None = None, wait_s: float = 5.0,
+         on_started: Callable[[Any, str], None] | None = None) -> int:
+    """Serve the viewer (snakesense.live.server) on a remote robot's frames until ``stop``: ROBOT, or the only
+    robot alive on the network (waiting up to ``wait_s`` for one). Returns the frames shown."""
+    from .server import Server
+
+    stop = stop if stop is not None else threading.Event()
+    options = options or ZenohOptions()
+    directory = RobotDirectory(options)
+    session = shared_session(options)
+    shapes = server = None
+    try:
+        if name is None:
+            deadline = time.monotonic() + wait_s
+            while not directory.names() and time.monotonic() < deadline and not stop.is_set():
+                time.sleep(0.05)
+            names = directory.names()
+            if len(names) != 1:
+                raise ValueError("no robot is publishing on the network (liveliness snakesense/*)" if not names else
+                                 f"several robots are publishing: {', '.join(names)}; name one")
+            name = names[0]
+        robot, doc = remote_robot(session, check_robot_name(name))
+        holder: dict = {}
+        server = Server(robot, host=host, port=port, rate_hz=doc.get("rate_hz", 100.0),
+                        max_age_ms=doc.get("max_age_ms", 50.0), robots=directory.robots,
+                        status=lambda: {"source": f"zenoh:{name}", "remote": holder["shapes"].status})
+        server.start()
+        shapes = holder["shapes"] = RemoteShapes(session, name, server.on_frame_json)
+        if on_started is not None:
+            on_started(server, name)
+        stop.wait()
+        return shapes.frames
+    finally:
+        if shapes is not None:
+            shapes.close()
+        if server is not None:
+            server.close()
+        release_session(session)
+        directory.close()
