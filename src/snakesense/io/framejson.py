@@ -112,19 +112,17 @@ class FrameEncoder:
     def encode(self, result: Any) -> bytes:
         """The frame message of a pipeline Result (``"paused": false``) as JSON bytes."""
         frame = result.frame
-        data = self.encode_parts(frame.t_s, frame.seq, result.shape, frame.age_ms, frame.state, result.latency_ms,
-                                 frame.degraded, result.recording, run_s=result.run_s, health=result.health)
-        if result.calibration is not None:  # a live calibration's progress
-            data = data[:-1] + b',"calibration":' + json.dumps(result.calibration, separators=(",", ":"),
-                                                               allow_nan=False).encode() + b"}"
-        return data
+        return self.encode_parts(frame.t_s, frame.seq, result.shape, frame.age_ms, frame.state, result.latency_ms,
+                                 frame.degraded, result.recording, run_s=result.run_s, health=result.health,
+                                 calibration=result.calibration)
 
     def encode_parts(self, t_s: float, seq: int, shape: Shape, age_ms: Any, state: Sequence[str],
                      latency_ms: float, degraded: bool, recording: bool = False, *, run_s: float = math.nan,
-                     health: Any = None) -> bytes:
-        """The frame message from its parts (a file's frames have no pipeline Result): ``age_ms``
-        (n+1,) ms or NaN, ``state`` one of "ok", "stale", "missing" per sensor, ``health`` the
-        chain estimator's ChainHealth of the frame or None."""
+                     health: Any = None, calibration: dict | None = None) -> bytes:
+        """The frame message from its parts (a file's frames have no pipeline Result; a background
+        output has a copy of one): ``age_ms`` (n+1,) ms or NaN, ``state`` one of "ok", "stale",
+        "missing" per sensor, ``health`` the chain estimator's ChainHealth of the frame (or an object
+        with its fields) or None, ``calibration`` a live calibration's progress or None."""
         chain = health is not None
         v = self._values
         v[0, 0] = t_s
@@ -161,7 +159,11 @@ class FrameEncoder:
             for i in range(1, n + 1):
                 args += (ages[i], status[state[i]], twists[i - 1])
         args += (fields[-1], yes[bool(degraded)], b"false", yes[bool(recording)])
-        return self._templates[chain] % tuple(args)
+        data = self._templates[chain] % tuple(args)
+        if calibration is not None:  # a live calibration's progress
+            data = data[:-1] + b',"calibration":' + json.dumps(calibration, separators=(",", ":"),
+                                                               allow_nan=False).encode() + b"}"
+        return data
 
 
 def paused_copy(data: bytes) -> bytes:

@@ -9,6 +9,7 @@ snakesense.sources.tap.TappedSource) before the frame built from them (``on_resu
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -17,13 +18,34 @@ from typing import Any
 
 import numpy as np
 
+from ..io.framejson import FrameEncoder
 from ..model import Robot, Shape
 from ..sources import Sample
 
 
 @dataclass(frozen=True, slots=True)
+class HealthCopy:
+    """The fields of one frame's chain health (snakesense.estimators.chain.ChainHealth, reused by the
+    next cycle) that its frame document holds."""
+
+    iterations: int
+    converged: bool
+    cost: float
+    at_limit_count: int
+    distrusted: np.ndarray
+    unobservable: np.ndarray
+    heading_residual_deg: np.ndarray
+
+    @classmethod
+    def of(cls, health: Any) -> "HealthCopy":
+        return cls(int(health.iterations), bool(health.converged), float(health.cost), int(health.at_limit_count),
+                   np.array(health.distrusted), np.array(health.unobservable), np.array(health.heading_residual_deg))
+
+
+@dataclass(frozen=True, slots=True)
 class FrameCopy:
-    """What a background output keeps of a pipeline Result (the Shape is the pipeline's buffer)."""
+    """What a background output keeps of a pipeline Result (its Shape and health are the pipeline's
+    buffers): enough for the very frame document the server sends (``encode``)."""
 
     t_s: float
     seq: int
@@ -34,6 +56,25 @@ class FrameCopy:
     degraded: bool
     recording: bool
     ready_s: float
+    run_s: float = math.nan
+    health: HealthCopy | None = None
+    calibration: dict | None = None
+
+    @classmethod
+    def of(cls, result: Any, modules: int) -> "FrameCopy":
+        frame = result.frame
+        shape = Shape(modules)
+        shape.buffer[:] = result.shape.buffer
+        health = None if result.health is None else HealthCopy.of(result.health)
+        calibration = None if result.calibration is None else dict(result.calibration)
+        return cls(frame.t_s, frame.seq, shape, frame.age_ms, frame.state, result.latency_ms, frame.degraded,
+                   result.recording, result.ready_s, result.run_s, health, calibration)
+
+    def encode(self, encoder: FrameEncoder) -> bytes:
+        """The frame document, byte for byte what the server sends for the Result (docs/api.md)."""
+        return encoder.encode_parts(self.t_s, self.seq, self.shape, self.age_ms, self.state, self.latency_ms,
+                                    self.degraded, self.recording, run_s=self.run_s, health=self.health,
+                                    calibration=self.calibration)
 
 
 _STOP = object()
@@ -68,11 +109,7 @@ class BackgroundOutput:
     # ---- the pipeline's thread: copy and queue, nothing else ----
 
     def on_result(self, result: Any) -> None:
-        frame = result.frame
-        shape = Shape(self.robot.modules)
-        shape.buffer[:] = result.shape.buffer
-        item = FrameCopy(frame.t_s, frame.seq, shape, frame.age_ms, frame.state, result.latency_ms, frame.degraded,
-                         result.recording, result.ready_s)
+        item = FrameCopy.of(result, self.robot.modules)
         try:
             self._queue.put_nowait(item)
             self.frames_queued += 1

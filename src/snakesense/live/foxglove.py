@@ -34,8 +34,7 @@ class McapRecording(BackgroundOutput):
         self.log.write_samples(samples)
 
     def handle_frame(self, f: FrameCopy) -> None:
-        self.log.write_frame(f.t_s, self._encoder.encode_parts(f.t_s, f.seq, f.shape, f.age_ms, f.state,
-                                                               f.latency_ms, f.degraded, f.recording), f.shape)
+        self.log.write_frame(f.t_s, f.encode(self._encoder), f.shape)
 
     def finish(self) -> None:
         self.log.close()
@@ -81,8 +80,7 @@ class FoxgloveLive(BackgroundOutput):
 
     def handle_frame(self, f: FrameCopy) -> None:
         now = time.time()
-        doc = self._encoder.encode_parts(f.t_s, f.seq, f.shape, f.age_ms, f.state, f.latency_ms, f.degraded,
-                                         f.recording)
+        doc = f.encode(self._encoder)
         self.channels.log_frame(now, doc, f.shape, time_ns(now))
         self.frames_sent += 1
 

@@ -51,7 +51,8 @@ class ZenohPublisher(BackgroundOutput):
         self._encoder = FrameEncoder(robot.modules)
         self._frame_encoding = Encoding(FRAME_ENCODING)
         self._json = Encoding.APPLICATION_JSON
-        self._robot_json = json.dumps(robot_description(robot, rate_hz, max_age_ms), separators=(",", ":")).encode()
+        self._rate_hz, self._max_age_ms = rate_hz, max_age_ms
+        self.set_robot(robot)
         self._seq = 0
         self._next_status = 0.0
         self.session = shared_session(self.options)
@@ -78,14 +79,18 @@ class ZenohPublisher(BackgroundOutput):
             raise
         self.start()
 
+    def set_robot(self, robot: Robot) -> None:
+        """The robot that .../robot answers with from now on (a live calibration's new mountings)."""
+        self._robot_json = json.dumps(robot_description(robot, self._rate_hz, self._max_age_ms),
+                                      separators=(",", ":")).encode()
+
     def _on_query(self, query: Any) -> None:
         query.reply(query.key_expr, self._robot_json, encoding=self._json)
 
     # ---- the worker ----
 
     def handle_frame(self, f: FrameCopy) -> None:
-        data = self._encoder.encode_parts(f.t_s, f.seq, f.shape, f.age_ms, f.state, f.latency_ms, f.degraded,
-                                          f.recording)
+        data = f.encode(self._encoder)
         self._shape.put(data, attachment=_READY.pack(f.ready_s))
         self.frames_published += 1
         self.bytes_published += len(data)
@@ -296,10 +301,11 @@ def _latency_ms(data: bytes) -> float:
 
 
 def view(name: str | None, options: ZenohOptions | None = None, *, host: str = "127.0.0.1", port: int = 8080,
-         stop: threading.Event | None = None, wait_s: float = 5.0,
+         stop: threading.Event | None = None, seconds: float | None = None, wait_s: float = 5.0,
          on_started: Callable[[Any, str], None] | None = None) -> int:
-    """Serve the viewer (snakesense.live.server) on a remote robot's frames until ``stop``: ROBOT, or the only
-    robot alive on the network (waiting up to ``wait_s`` for one). Returns the frames shown."""
+    """Serve the viewer (snakesense.live.server) on a remote robot's frames until ``stop`` (or ``seconds``):
+    ROBOT, or the only robot alive on the network (waiting up to ``wait_s`` for one). Returns the frames
+    shown."""
     from .server import Server
 
     stop = stop if stop is not None else threading.Event()
@@ -326,7 +332,7 @@ def view(name: str | None, options: ZenohOptions | None = None, *, host: str = "
         shapes = holder["shapes"] = RemoteShapes(session, name, server.on_frame_json)
         if on_started is not None:
             on_started(server, name)
-        stop.wait()
+        stop.wait(seconds)
         return shapes.frames
     finally:
         if shapes is not None:
