@@ -23,7 +23,7 @@ from typing import IO, Any, Iterator
 
 import numpy as np
 
-from ..model import Robot, Sensor, Shape, Tool
+from ..model import Robot, Sensor, Shape
 from .atomic import atomic_output
 from .foxglove import SAMPLES_ENCODING, SAMPLES_TOPIC, SHAPE_TOPIC, FoxgloveChannels, chain_transforms, time_ns
 from .framejson import FRAME_VERSION, FrameEncoder
@@ -71,15 +71,15 @@ class McapLog:
         self.channels = FoxgloveChannels(robot, self._context)
         if isinstance(target, (str, Path)) and Path(target).exists():
             raise FileExistsError(17, "the MCAP file exists", str(target))
+        metadata = {"robot": json.dumps(robot_fields(robot)), "rate_hz": repr(rate_hz), "max_age_ms": repr(max_age_ms),
+                    "frame_schema": f"{FRAME_SCHEMA_NAME}/{FRAME_VERSION}"}
+        urdf = robot.to_urdf().encode()  # both made before the file is: nothing half-written if they fail
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, profile=PROFILE, compression_threads=0)
         self._writer = foxglove.open_mcap(target if not isinstance(target, Path) else str(target),
                                           context=self._context, writer_options=options)
-        self._writer.write_metadata("snakesense", {"robot": json.dumps(robot_fields(robot)), "rate_hz": repr(rate_hz),
-                                                   "max_age_ms": repr(max_age_ms),
-                                                   "frame_schema": f"{FRAME_SCHEMA_NAME}/{FRAME_VERSION}"})
+        self._writer.write_metadata("snakesense", metadata)
         now = time.time_ns()
-        self._writer.attach(log_time=now, create_time=now, name="robot.urdf", media_type="application/xml",
-                            data=robot.to_urdf().encode())
+        self._writer.attach(log_time=now, create_time=now, name="robot.urdf", media_type="application/xml", data=urdf)
         self._described = False
 
     def _describe(self, log_time_ns: int) -> None:
@@ -105,9 +105,10 @@ class McapLog:
         self.frames += 1
 
     def write_table(self, t_s: np.ndarray, angles: np.ndarray | None, shape: Shape | None,
-                    kind: str = EULER) -> None:
+                    kind: str = EULER, health: Any = None) -> None:
         """Frames of a table: angles (T, n+1, 3 or 4) as one sample batch per frame and/or their batch
-        Shape as frame documents (sensors "ok", ages 0, latency null) and /tf."""
+        Shape as frame documents (sensors "ok", ages 0, latency null) and /tf; with ``health`` (the chain
+        estimator's ChainHealth of the T frames) the documents have its fields as in /api/frame."""
         b = self.robot.sensor_count
         ages, state = np.zeros(b), ("ok",) * b
         single = self.robot.empty_shape()
@@ -118,7 +119,8 @@ class McapLog:
                 self.write_samples([_Row(t, i, kind, tuple(a)) for i, a in enumerate(angles[k].tolist())], t)
             if shape is not None:
                 single.buffer[:] = _frame_buffer(shape, k)
-                doc = self._encoder.encode_parts(t, self.frames, single, ages, state, float("nan"), False)
+                doc = self._encoder.encode_parts(t, self.frames, single, ages, state, float("nan"), False,
+                                                 health=None if health is None else _FrameHealth(health, k))
                 ns = time_ns(t)
                 self._describe(ns)
                 self.channels.log_frame_transforms(t, doc, tf_t[k], tf_q[k], ns)
@@ -136,6 +138,17 @@ class McapLog:
         self.close()
 
 
+class _FrameHealth:
+    """Frame k of a batch ChainHealth, with the fields a frame document takes (FrameEncoder.encode_parts)."""
+
+    __slots__ = ("iterations", "converged", "cost", "at_limit_count", "distrusted", "unobservable",
+                 "heading_residual_deg")
+
+    def __init__(self, health: Any, k: int):
+        for name in self.__slots__:
+            setattr(self, name, getattr(health, name)[k])
+
+
 def _frame_buffer(shape: Shape, k: int) -> np.ndarray:
     """The one-frame Shape buffer of frame k of a batch Shape (the same layout, frame by frame)."""
     return np.concatenate([shape.joint_deg[k].reshape(-1), shape.twist_deg[k], shape.xyz_mm[k].reshape(-1),
@@ -143,18 +156,31 @@ def _frame_buffer(shape: Shape, k: int) -> np.ndarray:
 
 
 def robot_fields(robot: Robot) -> dict:
-    """The Robot's constructor arguments as JSON-able data (``robot_from_fields`` gives it back)."""
-    out = {f.name: getattr(robot, f.name) for f in dataclasses.fields(robot) if f.init}
-    out["tool"] = dataclasses.asdict(robot.tool)
-    out["sensors"] = [dataclasses.asdict(s) for s in robot.sensors]
+    """The Robot's constructor arguments as JSON-able data (``robot_from_fields`` gives it back): its parts
+    (tool, geometry, the estimator's settings: dataclasses) as objects, the sensors as a list of them."""
+    out = {}
+    for f in dataclasses.fields(robot):
+        if f.init:
+            value = getattr(robot, f.name)
+            if dataclasses.is_dataclass(value):
+                value = dataclasses.asdict(value)
+            elif f.name == "sensors":
+                value = [dataclasses.asdict(s) for s in value]
+            out[f.name] = value
     return out
 
 
 def robot_from_fields(data: dict) -> Robot:
     """The Robot of ``robot_fields``; ValueError if the data are not one."""
     try:
-        return Robot(**{**data, "tool": Tool(**data["tool"]), "sensors": tuple(Sensor(**s) for s in data["sensors"])})
-    except (KeyError, TypeError) as e:
+        kwargs = dict(data)
+        for f in dataclasses.fields(Robot):  # the parts: their classes are the fields' default factories
+            factory = f.default_factory
+            if isinstance(kwargs.get(f.name), dict) and isinstance(factory, type) and dataclasses.is_dataclass(factory):
+                kwargs[f.name] = factory(**kwargs[f.name])
+        kwargs["sensors"] = tuple(Sensor(**s) for s in kwargs.get("sensors", ()))
+        return Robot(**kwargs)
+    except (KeyError, TypeError, AttributeError) as e:
         raise ValueError(f"not a robot description: {e}") from None
 
 
