@@ -5,8 +5,8 @@
     snakesense simulate robot.toml --seconds 30 --to can:udp_multicast:239.74.163.2
     snakesense simulate robot.toml --seconds 30 --to serial
 
-Outputs (any combination; at least one): ``-o FILE`` in the format of its suffix (ANGLES.csv, or a
-CAN log: snakesense.sim.simulate.OUTPUTS) and ``--truth truth.csv`` (written to temporary names and
+Outputs (any combination; at least one): ``-o FILE`` in the format of its suffix (ANGLES.csv, a
+CAN log, Parquet or MCAP: snakesense.sim.simulate.OUTPUTS) and ``--truth truth.csv`` (written to temporary names and
 renamed when complete; on any error neither appears), ``--to
 can:INTERFACE:CHANNEL[@BITRATE]`` / ``--to serial``: every sample in real time, as snakesense CAN
 frames or as WT901 byte streams on pseudo-terminals (snakesense.sim.live), until the motion ends
@@ -41,6 +41,9 @@ and write what they measured and the ground truth, or send the samples live in r
                      docs/can.md), stamped with its arrival time: a python-can log by the suffix,
                      .log (candump -L), .asc, .blf or .trc, to try replay:, convert and record
                      without a bus
+  -o angles.parquet  the ANGLES.csv rows as a Parquet table (float64, for pandas, polars, DuckDB)
+  -o angles.mcap     the same rows as MCAP for Foxglove (samples, the shape, /tf, the URDF) and
+                     replay:angles.mcap (docs/formats.md#mcap)
   --truth truth.csv  at the same t_s, the true joint angles and poses of P1..Pn and G in the
                      SHAPE.csv format, from the virtual robot (Pinocchio)
   --tracker FILE     what a Polhemus Patriot with its probe on G would have recorded (60 Hz

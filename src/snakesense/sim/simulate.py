@@ -22,6 +22,9 @@ simulated in stretches of a minute that continue one sample stream.
   VirtualRobot.forward). A row's angles are the latest samples, taken up to a sensor period
   plus the latency before its t_s; the truth is the robot at t_s itself.
 
+- Parquet and MCAP (``.parquet``, ``.mcap``): the ANGLES.csv rows as a table (snakesense.io.parquet), or
+  as one sample batch per row with its shape and /tf for Foxglove (snakesense.io.mcap).
+
 ``OUTPUTS`` maps the suffix of the sensors' output (``-o``) to its writer: a new format is a
 writer ``(sim, out, rate_hz) -> what it wrote`` and one line there.
 """
@@ -188,11 +191,31 @@ def _can_log_output(sim: Simulation, path: Path, out: BinaryIO, rate_hz: float) 
     return f"{write_can_log(path, sim, out=out)} CAN frames"
 
 
+def _parquet_output(sim: Simulation, path: Path, out: BinaryIO, rate_hz: float) -> str:
+    from ..io.parquet import write_angles_parquet
+
+    t_s, euler = sim.angles_table(rate_hz)
+    write_angles_parquet(out, sim.robot, t_s, euler)
+    return f"{len(t_s)} rows at {rate_hz:g} Hz"
+
+
+def _mcap_output(sim: Simulation, path: Path, out: BinaryIO, rate_hz: float) -> str:
+    from ..io.mcap import McapLog
+
+    t_s, euler = sim.angles_table(rate_hz)
+    with McapLog(sim.robot, out, rate_hz=rate_hz) as log:
+        log.write_table(t_s, euler, sim.robot.shape(euler) if len(t_s) else None)
+    return f"{len(t_s)} frames at {rate_hz:g} Hz (samples, shape and /tf)"
+
+
 OUTPUTS: dict[str, Output] = {
     ".csv": Output("ANGLES.csv: the sensors' angles at the rate asked, rows as the frame assembler builds them",
                    _angles_output),
     **{suffix: Output(f"a python-can log ({kind}) of every sample as a snakesense CAN frame", _can_log_output)
        for suffix, kind in zip(canlog.CAN_LOG_SUFFIXES, ("candump -L", "Vector ASCII", "Vector BLF", "PEAK TRC"))},
+    ".parquet": Output("the ANGLES.csv rows as a Parquet table (float64, zstd)", _parquet_output),
+    ".mcap": Output("the ANGLES.csv rows as MCAP for Foxglove and replay: (a sample batch per row, its shape as "
+                    "/snakesense/shape and /tf, the robot's URDF)", _mcap_output),
 }
 
 
