@@ -1,9 +1,11 @@
-"""``snakesense record --source SRC -o FILE``: a source's raw frames or bytes to a capture file."""
+"""``snakesense record --source SRC -o FILE``: a source's raw frames or bytes to a capture file, or its
+decoded samples to MCAP."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..model import Robot
@@ -19,12 +21,16 @@ def register(sub: Any) -> None:
                                    "by the suffix: .log candump -L, .asc, .blf, .trc), or the bytes of a "
                                    "serial source to a WT901 capture (.wt901), until Ctrl-C, SIGTERM or "
                                    "--seconds. A simulated source (sim[:MOTION], needs --robot) is recorded "
-                                   "as the CAN frames its nodes would send (docs/can.md). The file is closed "
+                                   "as the CAN frames its nodes would send (docs/can.md). -o capture.mcap "
+                                   "records any source's decoded samples as MCAP (/snakesense/samples, the "
+                                   "robot's URDF; docs/formats.md#mcap) for Foxglove and replay:capture.mcap; "
+                                   "give --robot, else the file names a robot of 64 sensors. The file is closed "
                                    "properly on every stop: complete and readable.\n\n" + SOURCES_HELP,
                        epilog=CONVENTIONS)
     p.add_argument("--source", required=True, metavar="SRC", help=SOURCE_HELP)
-    p.add_argument("-o", "--output", required=True, metavar="capture.log", help="the recording (not replaced "
-                   "unless --overwrite)")
+    p.add_argument("-o", "--output", required=True, metavar="capture.log", help="the recording, its format by the "
+                   "suffix: .log, .asc, .blf, .trc (CAN), .wt901 (serial), .mcap (any source's samples); not "
+                   "replaced unless --overwrite")
     p.add_argument("--seconds", type=positive, metavar="N", help="stop after N seconds")
     p.add_argument("--robot", metavar="ROBOT.toml", help="robot description (serial: maps ports to platforms; "
                    "sim: the robot simulated)")
@@ -52,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
         stats = record(args.source, args.output, seconds=args.seconds, robot=robot, fast=args.fast,
                        overwrite=args.overwrite, started=started, stop=stop, open_bus=open_bus)
     if not args.quiet:
-        what = f"{stats.bytes} bytes" if args.source.startswith("serial:") else f"{stats.frames} frames"
+        what = (f"{stats.samples} samples" if Path(args.output).suffix.lower() == ".mcap" else
+                f"{stats.bytes} bytes" if args.source.startswith("serial:") else f"{stats.frames} frames")
         problems = ", ".join(f"{k} {v}" for k, v in stats.counters.items() if v)
         print(f"snakesense: recorded {what} in {stats.seconds:.1f} s to {args.output}"
               f"{f' ({problems})' if problems else ''}", file=sys.stderr)

@@ -47,6 +47,7 @@ def _strip_replay(path: str | Path) -> Path:
 class RecordStats:
     frames: int = 0   # CAN frames written
     bytes: int = 0    # serial bytes written (serial sources)
+    samples: int = 0  # decoded samples written (an MCAP output)
     seconds: float = 0.0
     counters: dict[str, int] = field(default_factory=dict)
 
@@ -58,7 +59,8 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
     SIGINT/SIGTERM), ``seconds`` or the end of a replay.
 
     can:... and replay:LOG write the raw frames with python-can's Logger (by the output's
-    suffix); serial:... writes a WT901 capture (.wt901). ``open_bus``, when given, opens what
+    suffix); serial:... writes a WT901 capture (.wt901); an ``.mcap`` output takes any source's
+    decoded samples (snakesense.io.mcap; ``RecordStats.samples``). ``open_bus``, when given, opens what
     the frames come from instead of ``source``: an object with python-can's ``recv(timeout)``
     and ``shutdown()`` and an ``ended`` flag, opened once the output has been checked (how a
     ``sim:`` source is recorded: snakesense.sim.live.sim_bus; sources cannot import sim).
@@ -76,7 +78,7 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
         raise ValueError(f"seconds must be a positive number, got {seconds}")
     stop = stop if stop is not None else threading.Event()
     if suffix == MCAP_SUFFIX:
-        return _record_mcap(source, output, seconds, robot or any_robot(), fast, started, stop)
+        return _record_mcap(source, output, seconds, robot or any_robot(), fast, started, stop, overwrite)
     if scheme == "serial":
         if suffix != ".wt901":
             raise ValueError(f"{output}: a serial source records a WT901 capture, name it *.wt901")
@@ -140,7 +142,7 @@ def record(source: str, output: str | Path, *, seconds: float | None = None, rob
 
 
 def _record_mcap(source: str, output: Path, seconds: float | None, robot: Robot, fast: bool,
-                 started: Callable[[], None] | None, stop: threading.Event) -> RecordStats:
+                 started: Callable[[], None] | None, stop: threading.Event, overwrite: bool) -> RecordStats:
     """Any source's decoded samples -> an MCAP file's /snakesense/samples (snakesense.io.mcap), one batch
     per read; the file is finished on every stop."""
     from ..io.mcap import McapLog
@@ -150,6 +152,8 @@ def _record_mcap(source: str, output: Path, seconds: float | None, robot: Robot,
     start = time.monotonic()
     deadline = math.inf if seconds is None else start + seconds
     try:
+        if overwrite and output.exists():
+            output.unlink()
         log = McapLog(robot, output)
     except BaseException:
         src.close()
@@ -160,7 +164,7 @@ def _record_mcap(source: str, output: Path, seconds: float | None, robot: Robot,
         while not stop.is_set() and not src.ended and time.monotonic() < deadline:
             batch = src.read(min(0.1, max(0.0, deadline - time.monotonic())))
             log.write_samples(batch)
-            stats.frames += len(batch)
+            stats.samples += len(batch)
         stats.counters = dict(src.counters)
     finally:
         try:
