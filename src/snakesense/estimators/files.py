@@ -85,26 +85,22 @@ class _ShapeOutput:
     def __init__(self, path: str | Path, out: IO[bytes], robot: Robot, kind: str, chain: bool = False):
         suffix = Path(path).suffix.lower()
         self.kind = kind
-        self.csv = False
         if suffix == PARQUET_SUFFIX:
             from ..io.parquet import ShapeParquetWriter
 
-            self.writer: Any = ShapeParquetWriter(out, robot)
+            self.writer: Any = ShapeParquetWriter(out, robot, chain=chain)
         elif suffix == MCAP_SUFFIX:
             from ..io.mcap import McapLog
 
             self.writer = McapLog(robot, out)
         else:
             self.writer = ShapeWriter(out, robot, chain=chain)
-            self.csv = True
 
     def write(self, t_s: np.ndarray, shape: Shape, angles: np.ndarray, health: Any = None) -> None:
         if hasattr(self.writer, "write_table"):  # MCAP: the angles as samples, the shape as frames and /tf
-            self.writer.write_table(t_s, angles, shape, self.kind)
-        elif self.csv:
-            self.writer.write(t_s, shape, health)
+            self.writer.write_table(t_s, angles, shape, self.kind, health)
         else:
-            self.writer.write(t_s, shape)
+            self.writer.write(t_s, shape, health)
 
     def close(self) -> None:
         if hasattr(self.writer, "close"):
@@ -114,7 +110,8 @@ class _ShapeOutput:
 def shape_writer(path: str | Path, out: IO[bytes], robot: Robot, kind: str = "euler",
                  chain: bool = False) -> _ShapeOutput:
     """The writer of SHAPE rows for ``path``'s suffix (.csv, .parquet, .mcap) into the open file ``out``
-    (``chain``: with the chain estimator's health columns; CSV only so far)."""
+    (``chain``: with the chain estimator's health: the columns of SHAPE.csv in CSV and Parquet, the
+    frame document's fields in MCAP)."""
     return _ShapeOutput(path, out, robot, kind, chain)
 
 

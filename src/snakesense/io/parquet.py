@@ -6,7 +6,8 @@ float64, ``t_s`` first. For pandas, polars, DuckDB and friends; through pyarrow.
     angles_from_arrow(table, robot)        a table (pyarrow, or anything pyarrow.table() takes: a pandas
                                            or polars frame, a dict of columns) -> t_s, angles, kind
     read_angles_parquet(path, robot)       an angles file in chunks (the AnglesReader interface)
-    ShapeParquetWriter(file, robot)        SHAPE rows written batch by batch
+    ShapeParquetWriter(file, robot)        SHAPE rows written batch by batch (chain=True: with the chain
+                                           estimator's health columns); AnglesParquetWriter likewise
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from typing import IO, Any, Iterator
 import numpy as np
 
 from ..model import Robot, Shape
-from .csv import AnglesChunk, CsvError, angles_header, euler_columns, quaternion_columns, shape_columns, shape_table
+from .csv import (AnglesChunk, CsvError, angles_header, chain_columns, euler_columns, platform_list, quaternion_columns,
+                  shape_columns, shape_table)
 
 PARQUET_SUFFIX = ".parquet"
 
@@ -29,10 +31,33 @@ def _table(columns: list[str], values: np.ndarray) -> Any:
     return pa.Table.from_arrays([pa.array(values[:, k]) for k in range(values.shape[1])], names=columns)
 
 
-def shape_to_arrow(t_s: np.ndarray, shape: Shape) -> Any:
-    """The SHAPE table of a batch Shape (robot.shape on T frames) at times t_s (T,), as a pyarrow.Table."""
-    names = ["t_s"] + shape_columns(Robot(shape.modules))[1:]
-    return _table(names, shape_table(t_s, shape))
+def shape_to_arrow(t_s: np.ndarray, shape: Shape, health: Any = None) -> Any:
+    """The SHAPE table of a batch Shape (robot.shape on T frames) at times t_s (T,), as a pyarrow.Table; with
+    ``health`` (the chain estimator's ChainHealth of the frames) its columns too, as ShapeParquetWriter."""
+    import pyarrow as pa
+
+    schema = shape_schema(Robot(shape.modules), health is not None)
+    return pa.Table.from_arrays(_shape_arrays(t_s, shape, health), schema=schema)
+
+
+def shape_schema(robot: Robot, chain: bool = False) -> Any:
+    """The Arrow schema of SHAPE tables: float64 columns, with ``chain`` the chain's health columns (the
+    last, ``chain_distrusted``, a string)."""
+    import pyarrow as pa
+
+    fields = [(c, pa.float64()) for c in shape_columns(robot)]
+    if chain:
+        names = chain_columns(robot)
+        fields += [(c, pa.float64()) for c in names[:-1]] + [(names[-1], pa.string())]
+    return pa.schema(fields)
+
+
+def _shape_arrays(t_s: np.ndarray, shape: Shape, health: Any) -> list[Any]:
+    import pyarrow as pa
+
+    values = np.asarray(shape_table(t_s, shape), dtype=np.float64)
+    arrays = [pa.array(values[:, k]) for k in range(values.shape[1])]
+    return arrays + chain_arrays(health) if health is not None else arrays
 
 
 def angles_to_arrow(robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray) -> Any:
@@ -136,8 +161,53 @@ def read_angles_parquet(path: str | Path, robot: Robot, chunk_rows: int = 20000)
     return ParquetAnglesReader(path, robot, chunk_rows)
 
 
+def chain_arrays(health: Any) -> list[Any]:
+    """The chain estimator's health columns (snakesense.io.csv.chain_columns, in that order) of T frames as
+    Arrow arrays: float64 numbers (the counts and 0/1 flags too), null for the heading residual of a
+    sensor left out (empty in the CSV), ``chain_distrusted`` a string (``P3+P7`` or "")."""
+    import pyarrow as pa
+
+    def numbers(values: Any) -> Any:
+        values = np.array(values, dtype=np.float64)  # a copy: the health's buffers are reused by the estimator
+        return pa.array(values, mask=np.isnan(values))
+
+    columns = [health.iterations, health.converged, health.at_limit_count, *np.asarray(health.unobservable).T,
+               health.cost, *np.asarray(health.heading_residual_deg).T]
+    distrusted = np.asarray(health.distrusted)
+    return [numbers(c) for c in columns] + [pa.array([platform_list(row) for row in distrusted], pa.string())]
+
+
 class ShapeParquetWriter:
-    """SHAPE rows to a Parquet file (a path or a binary file), batch by batch (``write``), zstd; ``close``."""
+    """SHAPE rows to a Parquet file (a path or a binary file), batch by batch (``write``), zstd; ``close``.
+    With ``chain``, the chain estimator's health columns follow, as in SHAPE.csv (``chain_arrays``)."""
+
+    def __init__(self, file: str | Path | IO[bytes], robot: Robot, chain: bool = False):
+        import pyarrow.parquet as pq
+
+        self.robot = robot
+        self.chain = chain
+        self.rows = 0
+        self._schema = shape_schema(robot, chain)
+        self._writer = pq.ParquetWriter(file if not isinstance(file, Path) else str(file), self._schema,
+                                        compression="zstd")
+
+    def write(self, t_s: np.ndarray, shape: Shape, health: Any = None) -> None:
+        """The rows of a batch Shape at times t_s (T,), and for a chain writer the frames' ChainHealth."""
+        import pyarrow as pa
+
+        if shape.modules != self.robot.modules:
+            raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
+        if self.chain != (health is not None):
+            raise ValueError("a chain writer needs the frames' health, another writer none")
+        self._writer.write_table(pa.Table.from_arrays(_shape_arrays(t_s, shape, health), schema=self._schema))
+        self.rows += len(t_s)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+class AnglesParquetWriter:
+    """ANGLES rows (t_s, si_roll_deg, ...) to a Parquet file (a path or a binary file), batch by batch, zstd."""
 
     def __init__(self, file: str | Path | IO[bytes], robot: Robot):
         import pyarrow as pa
@@ -145,14 +215,13 @@ class ShapeParquetWriter:
 
         self.robot = robot
         self.rows = 0
-        self._columns = shape_columns(robot)
-        schema = pa.schema([(c, pa.float64()) for c in self._columns])
-        self._writer = pq.ParquetWriter(file if not isinstance(file, Path) else str(file), schema, compression="zstd")
+        self._schema = pa.schema([(c, pa.float64()) for c in angles_header(robot)])
+        self._writer = pq.ParquetWriter(file if not isinstance(file, Path) else str(file), self._schema,
+                                        compression="zstd")
 
-    def write(self, t_s: np.ndarray, shape: Shape) -> None:
-        if shape.modules != self.robot.modules:
-            raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
-        self._writer.write_table(_table(self._columns, shape_table(t_s, shape)))
+    def write(self, t_s: np.ndarray, euler_deg: np.ndarray) -> None:
+        """Rows of Euler angles (T, n+1, 3) at times t_s (T,)."""
+        self._writer.write_table(angles_to_arrow(self.robot, t_s, euler_deg))
         self.rows += len(t_s)
 
     def close(self) -> None:
