@@ -95,14 +95,19 @@ class StatusLine:
 
 def run_live(robot: Robot, source: str | Source, *, title: str = "snakesense", quiet: bool = False,
              open_browser: bool = False, out: TextIO | None = None,
-             on_started: Callable[[Pipeline, Any], None] | None = None, **options: Any) -> LiveRun:
+             on_started: Callable[[Pipeline, Any], None] | None = None,
+             banner: Callable[[], tuple[list[str], list[str]]] | None = None, **options: Any) -> LiveRun:
     """snakesense.live.live with what a person at the terminal sees: the banner (the viewer's
     address), the status line, the source-ended note and the summary, stopped by SIGINT/SIGTERM.
-    options: those of ``live`` (rate_hz, record, port, serve, seconds, ...)."""
+    banner: more lines of the banner once started, (addresses shown even when quiet, notes) (the
+    Foxglove server, Zenoh, MCAP: snakesense.live.extras). options: those of ``live`` (rate_hz,
+    record, port, serve, seconds, ...)."""
     out = out if out is not None else sys.stderr
 
     def started(pipeline: Pipeline, server: Any) -> None:
-        _banner(out, title, robot, pipeline.source, options.get("rate_hz", DEFAULT_RATE_HZ), server, pipeline, quiet)
+        addresses, notes = banner() if banner is not None else ([], [])
+        _banner(out, title, robot, pipeline.source, options.get("rate_hz", DEFAULT_RATE_HZ), server, pipeline, quiet,
+                addresses, notes)
         if server is not None and open_browser:
             _open_browser(out, title, server.url)
         if not quiet:
@@ -146,8 +151,8 @@ def _status_close(pipeline: Pipeline) -> None:
 
 
 def _banner(out: TextIO, title: str, robot: Robot, source: Source, rate_hz: float, server: Any,
-            pipeline: Pipeline, quiet: bool) -> None:
-    if quiet and server is None:
+            pipeline: Pipeline, quiet: bool, addresses: list[str] = (), notes: list[str] = ()) -> None:
+    if quiet and server is None and not addresses:
         return
     lines = []
     if not quiet:
@@ -157,6 +162,7 @@ def _banner(out: TextIO, title: str, robot: Robot, source: Source, rate_hz: floa
                      f"{source.uri}, {rate_hz:g} Hz")
         if pipeline.recorder is not None:
             lines.append(f"{title}: recording to {pipeline.recorder.directory}/angles.csv and shape.csv")
+        lines += [f"{title}: {note}" for note in notes]
     if server is not None:
         lines.append(f"{title}: serving the viewer at {server.url}")  # printed even with --quiet: the address
         if server.host in ("0.0.0.0", "::", ""):
@@ -167,6 +173,7 @@ def _banner(out: TextIO, title: str, robot: Robot, source: Source, rate_hz: floa
         if server.token:
             lines.append(f"{title}: a token is required on {server.host}; it is in the address above "
                          f"(or send Authorization: Bearer {server.token})")
+    lines += [f"{title}: {address}" for address in addresses]  # printed even with --quiet, like the viewer's
     if not quiet:
         lines.append(f"{title}: Ctrl-C to stop")
     out.write("\n".join(lines) + "\n")
@@ -253,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
                  estimator_options=estimator_options(args),
                  calibration=args.calibration, record=args.record, host=args.host, port=args.port,
                  serve=not args.no_server, open_browser=args.open, seconds=args.seconds, fast=args.fast,
-                 quiet=args.quiet, outputs=extras.outputs, on_started=extras.started)
+                 quiet=args.quiet, outputs=extras.outputs, on_started=extras.started, banner=extras.banner)
     finally:
         extras.close()
     return 0

@@ -30,6 +30,8 @@ class Extras:
     publisher: Any = None
     foxglove: Any = None
     mcap: Any = None
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
+    reads_zenoh: bool = False
 
     def started(self, pipeline: Any, server: Any) -> None:
         from .session import pipeline_status
@@ -38,6 +40,21 @@ class Extras:
             self.publisher.status = lambda: pipeline_status(pipeline, pipeline.source)
         if server is not None and self.directory is not None:
             server.robots = self.directory.robots
+
+    def banner(self) -> tuple[list[str], list[str]]:
+        """What the run's banner says of these outputs: (addresses, printed even when quiet; notes)."""
+        addresses, notes = [], []
+        if self.foxglove is not None:
+            addresses.append(f"serving Foxglove at {self.foxglove.url} (Foxglove: Open connection -> "
+                             "Foxglove WebSocket)")
+        if self.publisher is not None:
+            notes.append(f"publishing on Zenoh: snakesense/{self.publisher.name}/shape, /samples, /status"
+                         f"{_endpoints(self.zenoh)}")
+        if self.reads_zenoh:
+            notes.append(f"reading the samples of {self.source.uri} on Zenoh{_endpoints(self.zenoh)}")
+        if self.mcap is not None:
+            notes.append(f"recording to {self.mcap.path} too (MCAP: open it in Foxglove)")
+        return addresses, notes
 
     def close(self) -> None:
         errors = []
@@ -53,6 +70,14 @@ class Extras:
             raise errors[0]
 
 
+def _endpoints(options: ZenohOptions) -> str:
+    """The session's configuration as the banner says it: " (listen ..., connect ..., config FILE)"."""
+    parts = [f"listen {' '.join(options.listen)}"] if options.listen else []
+    parts += [f"connect {' '.join(options.connect)}"] if options.connect else []
+    parts += [f"config {options.config_file}"] if options.config_file else []
+    return f" ({', '.join(parts) or 'Zenoh defaults: peer mode, multicast scouting'})"
+
+
 def setup_extras(robot: Robot, source: str | Source, *, publish: str | None = None,
                  zenoh: ZenohOptions | None = None, foxglove_port: int | None = None,
                  foxglove_host: str = "127.0.0.1", record: str | None = None, mcap: bool = False,
@@ -66,10 +91,11 @@ def setup_extras(robot: Robot, source: str | Source, *, publish: str | None = No
     if mcap and (Path(record) / "run.mcap").exists():
         raise FileExistsError(17, "a recording is already there (choose another directory)",
                               str(Path(record) / "run.mcap"))
-    extras = Extras(source)
+    extras = Extras(source, zenoh=zenoh)
     try:
         if isinstance(source, str) and source.startswith("zenoh:"):
             extras.source = open_source(source, robot, fast=fast, zenoh=zenoh)
+            extras.reads_zenoh = True
         uses_zenoh = publish == "zenoh" or (isinstance(source, str) and source.startswith("zenoh:"))
         if publish == "zenoh":
             from .zenoh import ZenohPublisher
