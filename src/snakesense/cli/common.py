@@ -31,13 +31,16 @@ sources (--source):
                                    can:pcan:PCAN_USBBUS1@1M, can:virtual:bench (default 1 Mbit/s
                                    where the program sets the bit rate)
   serial:PORT[,PORT...]            one WT901 per serial port, e.g. serial:/dev/ttyUSB0,/dev/ttyUSB1
-  replay:FILE                      a recording: .log .asc .blf .trc (python-can), .wt901, .csv
+  replay:FILE                      a recording: .log .asc .blf .trc (python-can), .wt901, .csv,
+                                   .mcap (its samples)
   sim[:MOTION]                     the robot's simulated WT901 network (needs the robot); MOTION:
                                    random (default), sweep, arbitrary, still or csv:FILE
+  zenoh:ROBOT                      a remote robot's raw samples over Zenoh (run --publish zenoh on
+                                   its computer; --zenoh-* options where the command has them)
 The snakesense CAN protocol, WitMotion CAN sensors and bus load: docs/can.md; the simulator:
-docs/simulation.md."""
+docs/simulation.md; Zenoh: docs/distributed.md."""
 
-SOURCE_HELP = "can:..., serial:..., replay:FILE or sim[:MOTION] (see above)"  # the --source option's own help
+SOURCE_HELP = "can:..., serial:..., replay:FILE, sim[:MOTION] or zenoh:ROBOT (see above)"  # --source's own help
 
 
 def _number(text: str) -> float:
