@@ -20,9 +20,9 @@ How they run
      a CAN log of the simulated examples/python-n4.toml (``snakesense simulate ... -o BUS.blf``);
   2. ``/dev/ttyUSBk``, ``/dev/ttyACMk`` -> the k-th pseudo-terminal of ``snakesense simulate
      examples/python-n4.toml --to serial``, started before the block and stopped after it;
-  3. ``snakesense run|demo|sensors|record`` without ``--seconds`` get ``--seconds 2``;
-  4. ``--port N`` -> a free port (N in the rest of the block, as in a URL, too); ``run`` and
-     ``demo`` without ``--port`` get one; ``--host ADDR`` -> ``--host 127.0.0.1`` (loopback only);
+  3. ``snakesense run|demo|sensors|record|view`` without ``--seconds`` get ``--seconds 2``;
+  4. ``--port N`` -> a free port (N in the rest of the block, as in a URL, too); ``run``,
+     ``demo`` and ``view`` without ``--port`` get one; ``--host ADDR`` -> ``--host 127.0.0.1`` (loopback only);
      ``BROWSER=true``, so ``--open`` opens nothing;
   5. ``make TARGET`` -> ``make -n TARGET``: ``make test`` is what runs this test, the other
      targets rebuild the .venv it runs in; what they run is in blocks of its own;
@@ -68,7 +68,7 @@ PLACEHOLDER = re.compile(r"\b[A-Z][A-Z0-9_]{2,}\b")
 
 HARDWARE_CAN = re.compile(r"\bcan:(?!virtual:)[A-Za-z][A-Za-z0-9_]*:[^\s,'\"()]+")
 SERIAL_PORT = re.compile(r"/dev/tty(?:USB|ACM)(\d+)")
-LONG_RUNNING = re.compile(r"(?:^|\s)(?:\S*/)?snakesense\s+(run|demo|sensors|record)\b")
+LONG_RUNNING = re.compile(r"(?:^|\s)(?:\S*/)?snakesense\s+(run|demo|sensors|record|view)\b")
 PORT = re.compile(r"--port(\s+|=)(\d+)")
 HOST = re.compile(r"--host(\s+|=)\S+")
 FOREGROUND_SERVER = re.compile(r"^\s*npm\s+run\s+(dev|mock)\b")
@@ -253,7 +253,7 @@ def _swap_command(code: str, stand_ins: StandIns) -> str:
     if long_running:
         if "--seconds" not in stripped:
             stripped += f" --seconds {SECONDS}"
-        if long_running[1] in ("run", "demo") and "--port" not in stripped:
+        if long_running[1] in ("run", "demo", "view") and "--port" not in stripped:
             stripped += f" --port {stand_ins.free_port()}"
     if background:
         return f"docs_background {stripped}"
