@@ -233,8 +233,9 @@ def test_live_pipeline_at_100_hz_with_chain_serves_and_records_its_health(tmp_pa
     distrusted = np.array([r[1] for r in results])
     assert distrusted[(t > 1.0) & (t < 1.7), 2].mean() > 0.9 and not distrusted[:, [0, 1, 3, 4]].any()
     stale = np.array([s[3] == "stale" for s, _, _, _ in results])
+    left_out = np.array([s[3] != "ok" for s, _, _, _ in results])  # stale, or missing (not heard yet: a loaded machine)
     dropped = np.array([r[2] for r in results])
-    assert stale.sum() > 10 and (dropped[:, 3] == stale).all()
+    assert stale.sum() > 10 and (dropped[:, 3] == left_out).all()
     assert all(np.isfinite(d["g"]["xyz_mm"]).all() for d, s in zip(docs, stale) if s)
     header = (tmp_path / "rec" / "shape.csv").read_text().splitlines()[0].split(",")
     assert header == shape_columns(robot) + chain_columns(robot) + ["status"]

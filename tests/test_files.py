@@ -105,7 +105,10 @@ def test_record_mcap_then_run_equals_the_original(tmp_path):
                    tmp_path / name)
     assert (tmp_path / "from_mcap" / "shape.csv").read_bytes() == (tmp_path / "from_csv" / "shape.csv").read_bytes()
     snakesense("convert", tmp_path / "cap.mcap", "--robot", ROBOT, "-o", tmp_path / "angles.csv", "--quiet")
-    assert (tmp_path / "angles.csv").read_text().count("\n") == 200
+    converted = np.loadtxt(tmp_path / "angles.csv", delimiter=",", skiprows=1)
+    original = np.loadtxt(short, delimiter=",", skiprows=1)
+    assert converted.shape == original.shape == (200, 16)  # a frame for every row, assembled at 100 Hz
+    np.testing.assert_allclose(converted, original, rtol=0, atol=5e-7)
 
 
 def test_tf_is_foxglove_frame_transforms_and_composes_to_the_shape(angles_mcap, robot, motion):

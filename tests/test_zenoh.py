@@ -274,7 +274,7 @@ def test_remote_source_equals_the_local_result(tmp_path, zconf):
                               "--record", tmp_path / "local"), check=True, timeout=60)
     for name in ("angles.csv", "shape.csv"):
         remote, local = (tmp_path / "remote" / name).read_bytes(), (tmp_path / "local" / name).read_bytes()
-        assert remote == local and remote.count(b"\n") == 300
+        assert remote == local and remote.count(b"\n") == 1 + 300  # the header and every frame of the replay
 
 
 def test_view_serves_a_remote_robot_and_lists_robots(tmp_path, zconf):
