@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -213,3 +214,174 @@ def test_parquet_bad_input_names_the_cell(tmp_path, robot, motion):
     pq.write_table(table.drop(["s4_yaw_deg"]), tmp_path / "short.parquet")
     with pytest.raises(CsvError, match="missing column 's4_yaw_deg'"):
         read_angles_parquet(tmp_path / "short.parquet", robot)
+
+
+# ---- the chain estimator's health in Parquet and MCAP; the frame schema's optional parts ----
+
+def planted_health(modules: int, frames: int):
+    """A ChainHealth of ``frames`` frames with every case: a distrusted sensor, two at once, a sensor left out
+    (NaN residual), an unobservable joint, a fit that did not converge."""
+    from snakesense.estimators.chain import ChainHealth
+
+    rng = np.random.default_rng(5)
+    h = ChainHealth(modules, frames)
+    h.iterations[:] = rng.integers(1, 11, frames)
+    h.converged[:] = True
+    h.converged[3] = False
+    h.at_limit_count[:] = 0
+    h.at_limit_count[4] = 2
+    h.cost[:] = rng.uniform(0, 5, frames)
+    h.heading_residual_deg[:] = rng.normal(0, 1, (frames, modules + 1))
+    h.heading_residual_deg[2, 3] = np.nan
+    h.distrusted[:] = False
+    h.distrusted[1, 2] = True
+    h.distrusted[5, [1, 3]] = True
+    h.unobservable[:] = False
+    h.unobservable[6, 0] = True
+    return h
+
+
+def test_parquet_chain_columns_are_the_csvs(tmp_path, robot, motion):
+    import io
+
+    import pyarrow.parquet as pq
+    from snakesense.io.csv import ShapeWriter, chain_columns
+    from snakesense.io.parquet import ShapeParquetWriter
+
+    t_s, angles = motion[0][:10], motion[1][:10]
+    shape, health = robot.shape(angles), planted_health(robot.modules, 10)
+    text = io.BytesIO()
+    ShapeWriter(text, robot, chain=True).write(t_s, shape, health)
+    writer = ShapeParquetWriter(tmp_path / "s.parquet", robot, chain=True)
+    writer.write(t_s, shape, health)
+    writer.close()
+    table = pq.read_table(tmp_path / "s.parquet")
+    rows = list(csv.reader(io.StringIO(text.getvalue().decode())))
+    assert table.column_names == rows[0] and rows[0][-len(chain_columns(robot)):] == chain_columns(robot)
+    assert table.equals(shape_to_arrow(t_s, shape, health))
+    for k, name in enumerate(rows[0]):
+        column = table[name]
+        assert column.type == (pa.string() if name == "chain_distrusted" else pa.float64()), name
+        for value, cell in zip(column.to_pylist(), (r[k] for r in rows[1:])):
+            if name == "chain_distrusted":
+                assert value == cell
+            elif value is None:
+                assert cell == "", (name, cell)  # a sensor left out: null in Parquet, empty in the CSV
+            else:
+                assert abs(value - float(cell)) <= 5e-7, (name, value, cell)
+    assert table["chain_distrusted"].to_pylist()[:6] == ["", "P2", "", "", "", "P1+P3"]
+    assert table["s3_heading_residual_deg"].null_count == 1
+
+
+def test_shape_with_chain_to_parquet_and_mcap_equals_the_csv(tmp_path, robot, motion):
+    import pyarrow.parquet as pq
+
+    angles = tmp_path / "angles.csv"
+    angles.write_text("\n".join(MOTION.read_text().splitlines()[:101]) + "\n")
+    for suffix in ("csv", "parquet", "mcap"):
+        snakesense("shape", ROBOT, angles, "--estimator", "chain", "-o", tmp_path / f"shape.{suffix}", "--quiet")
+    table = pq.read_table(tmp_path / "shape.parquet")
+    with open(tmp_path / "shape.csv") as f:
+        rows = list(csv.reader(f))
+    assert table.column_names == rows[0] and "chain_cost" in rows[0]
+    numeric = [k for k, name in enumerate(rows[0]) if name != "chain_distrusted"]
+    values = np.array([[float(r[k]) if r[k] else np.nan for k in numeric] for r in rows[1:]])
+    got = np.column_stack([table[rows[0][k]].to_numpy(zero_copy_only=False) for k in numeric]).astype(float)
+    np.testing.assert_allclose(got, values, atol=5e-7, rtol=0)
+    frames = list(mcap_frames(tmp_path / "shape.mcap"))
+    k = rows[0].index("chain_iterations")
+    assert [f["chain"]["iterations"] for f in frames] == [int(r[k]) for r in rows[1:]]
+    k = rows[0].index("s2_heading_residual_deg")
+    assert [f["sensors"][2]["heading_residual_deg"] for f in frames] == [float(r[k]) for r in rows[1:]]
+
+
+def test_the_frame_schema_takes_the_chain_run_s_and_a_calibrations_progress(robot, motion):
+    jsonschema = pytest.importorskip("jsonschema")
+    from snakesense.estimators.chain import ChainHealth
+    from snakesense.io.framejson import FrameEncoder
+
+    validator = jsonschema.Draft202012Validator(FRAME_SCHEMA)
+    shape = robot.shape(motion[1][0])
+    health = ChainHealth(robot.modules)
+    health.invalidate()
+    encoder = FrameEncoder(robot.modules)
+    progress = {"state": "hold still", "done_s": 1.2, "total_s": 3.0}
+    doc = json.loads(encoder.encode_parts(1.5, 7, shape, np.zeros(5), ("ok",) * 5, 0.25, False, run_s=0.5,
+                                          health=health, calibration=progress))
+    assert doc["run_s"] == 0.5 and doc["calibration"] == progress and doc["chain"]["cost"] is None
+    validator.validate(doc)
+    for bad in ({**doc, "run_s": "soon"}, {**doc, "calibration": {"state": "hold still"}},
+                {**doc, "chain": {**doc["chain"], "converged": 1}}):
+        with pytest.raises(jsonschema.ValidationError):
+            validator.validate(bad)
+
+
+def test_simulate_writes_angles_as_parquet_and_mcap(tmp_path, robot):
+    import pyarrow.parquet as pq
+
+    for suffix in ("csv", "parquet", "mcap"):
+        snakesense("simulate", ROBOT, "--seconds", "2", "--seed", "3", "-o", tmp_path / f"angles.{suffix}", "--quiet")
+    table = pq.read_table(tmp_path / "angles.parquet")
+    values = np.column_stack([c.to_numpy() for c in table.columns])
+    text = np.loadtxt(tmp_path / "angles.csv", delimiter=",", skiprows=1)
+    assert table.column_names == (tmp_path / "angles.csv").read_text().splitlines()[0].split(",")
+    np.testing.assert_allclose(values, text, atol=5e-7 + 1e-12, rtol=0)  # the CSV's rows, not rounded
+    batches = list(mcap_sample_batches(tmp_path / "angles.mcap"))
+    assert np.array_equal([[r[3] for r in b.records] for b in batches], values[:, 1:].reshape(len(values), -1, 3))
+    assert [b.records[0][0] for b in batches] == values[:, 0].tolist()
+    assert len(list(mcap_frames(tmp_path / "angles.mcap"))) == len(values)
+
+
+def test_a_live_run_logs_mcap_and_serves_foxglove(tmp_path, robot):
+    """run --record DIR --mcap --foxglove: the banner says where; a Foxglove client is offered the channels
+    and gets the frames; DIR/run.mcap holds the recording's frames and samples."""
+    import asyncio
+    import select
+    import struct
+
+    import aiohttp
+
+    short = tmp_path / "short.csv"
+    short.write_text("\n".join(MOTION.read_text().splitlines()[:301]) + "\n")
+    proc = subprocess.Popen([sys.executable, "-m", "snakesense", "run", ROBOT, "--source", f"replay:{short}",
+                             "--no-server", "--record", tmp_path / "rec", "--mcap", "--foxglove", "0",
+                             "--seconds", "6"], stderr=subprocess.PIPE)
+    banner = b""
+    try:
+        while b"Ctrl-C to stop" not in banner:
+            assert proc.poll() is None and select.select([proc.stderr], [], [], 20)[0], banner
+            banner += os.read(proc.stderr.fileno(), 65536)
+        text = banner.decode()
+        assert f"recording to {tmp_path / 'rec' / 'run.mcap'} too" in text
+        url = text.split("serving Foxglove at ", 1)[1].split()[0]
+        assert url.startswith("ws://127.0.0.1:")
+
+        async def client() -> tuple[set, bytes]:
+            async with aiohttp.ClientSession() as http, http.ws_connect(url, protocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]) as ws:
+                channels: dict = {}
+                while "/snakesense/shape" not in channels:
+                    msg = await asyncio.wait_for(ws.receive(), 10)
+                    if msg.type == aiohttp.WSMsgType.TEXT and json.loads(msg.data).get("op") == "advertise":
+                        channels.update({c["topic"]: c for c in json.loads(msg.data)["channels"]})
+                await ws.send_str(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": 1, "channelId": channels["/snakesense/shape"]["id"]}]}))
+                while True:
+                    msg = await asyncio.wait_for(ws.receive(), 10)
+                    if msg.type == aiohttp.WSMsgType.BINARY and msg.data[0] == 1:  # message data
+                        assert struct.unpack_from("<I", msg.data, 1)[0] == 1
+                        return set(channels), msg.data[13:]
+
+        topics, payload = asyncio.run(client())
+        assert topics >= {"/tf", "/robot_description", "/snakesense/shape", "/snakesense/samples"}
+        frame = json.loads(payload)
+        assert len(frame["joints_deg"]) == robot.modules and frame["run_s"] is not None
+        assert proc.wait(30) == 0  # the replay's end (or --seconds)
+    finally:
+        proc.kill()
+        proc.wait(30)
+    with open(tmp_path / "rec" / "shape.csv") as f:
+        rows = list(csv.DictReader(f))
+    frames = list(mcap_frames(tmp_path / "rec" / "run.mcap"))
+    by_t = {f["t_s"]: f for f in frames}
+    assert len(rows) > 50 and all(float(r["g_z_mm"]) == by_t[float(r["t_s"])]["g"]["xyz_mm"][2] for r in rows)
+    assert sum(len(b.records) for b in mcap_sample_batches(tmp_path / "rec" / "run.mcap")) >= 5 * len(rows)

@@ -305,3 +305,71 @@ def test_view_serves_a_remote_robot_and_lists_robots(tmp_path, zconf):
         viewer.kill()
         publisher.kill()
         publisher.wait(30)
+
+
+def test_frames_are_the_servers_bytes_with_the_chain_and_view_serves_them_exactly(tmp_path, zconf):
+    """With the chain estimator: every frame on Zenoh is byte for byte what the publisher's /api/frame serves
+    (run_s, the chain's fields), valid against FRAME_SCHEMA; snakesense view's /api/frame is one of them."""
+    import urllib.request
+
+    jsonschema = pytest.importorskip("jsonschema")
+    from snakesense.io.framejson import FRAME_SCHEMA
+
+    port, http, view_http = free_port(), free_port(), free_port()
+    session = shared_session(session_options(zconf, port))
+    got: dict[int, bytes] = {}
+    lock = threading.Lock()
+
+    def on_frame(sample):
+        data = sample.payload.to_bytes()
+        with lock:
+            got[json.loads(data)["seq"]] = data
+
+    sub = session.declare_subscriber("snakesense/python-n4/shape", on_frame)
+    publisher = subprocess.Popen(snakesense("run", ROBOT, "--source", f"replay:{MOTION}", "--estimator", "chain",
+                                            "--quiet", "--port", http, "--publish", "zenoh", "--seconds", "8",
+                                            *loopback(zconf, connect=port)), stderr=subprocess.PIPE, text=True)
+    viewer = None
+    served: list[bytes] = []
+
+    def api_frame(where: int) -> bytes | None:
+        try:
+            return urllib.request.urlopen(f"http://127.0.0.1:{where}/api/frame", timeout=2).read()
+        except OSError:
+            return None
+
+    try:
+        deadline = time.monotonic() + 30
+        while len(served) < 20:
+            data = api_frame(http)
+            if data is not None:
+                served.append(data)
+            assert time.monotonic() < deadline and publisher.poll() is None, publisher.stderr.read()
+            time.sleep(0.02)
+        viewer = subprocess.Popen(snakesense("view", "python-n4", "--port", view_http, "--seconds", "20",
+                                             *loopback(zconf, connect=port)), stderr=subprocess.PIPE, text=True)
+        viewed: list[bytes] = []
+        while len(viewed) < 10:
+            data = api_frame(view_http)
+            if data is not None:
+                viewed.append(data)
+            assert time.monotonic() < deadline and viewer.poll() is None, viewer.stderr.read()
+            time.sleep(0.05)
+        time.sleep(0.3)  # the last frames served have reached this subscriber too
+    finally:
+        if viewer is not None:
+            viewer.kill()
+        publisher.kill()
+        publisher.wait(30)
+        sub.undeclare()
+        release_session(session)
+    with lock:
+        frames = dict(got)
+    validator = jsonschema.Draft202012Validator(FRAME_SCHEMA)
+    for data in served + viewed:
+        doc = json.loads(data)
+        assert frames[doc["seq"]] == data  # the very bytes, from both servers
+    docs = [json.loads(d) for d in frames.values()]
+    for doc in docs:
+        validator.validate(doc)
+    assert all("chain" in d and "heading_residual_deg" in d["sensors"][0] and d["run_s"] is not None for d in docs)
