@@ -277,6 +277,25 @@ def test_remote_source_equals_the_local_result(tmp_path, zconf):
         assert remote == local and remote.count(b"\n") == 1 + 300  # the header and every frame of the replay
 
 
+def test_a_live_remote_source_keeps_the_samples_ages(tmp_path, zconf):
+    """Without --fast the workstation's samples are stamped on its own clock less their age at sending, told
+    on the samples' clock (a real-time replay's times are its file's, not the publisher's monotonic clock):
+    the frames are fresh, not every sensor stale."""
+    port = free_port()
+    consumer = subprocess.Popen(snakesense("run", ROBOT, "--source", "zenoh:python-n4", "--no-server", "--record",
+                                           tmp_path / "remote", *loopback(zconf, listen=port)),
+                                stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        subprocess.run(snakesense("run", ROBOT, "--source", f"replay:{short_motion(tmp_path, 200)}", "--no-server",
+                                  "--quiet", "--publish", "zenoh", *loopback(zconf, connect=port)), check=True, timeout=60)
+        assert consumer.wait(30) == 0, consumer.stderr.read()
+    finally:
+        consumer.kill()
+    status = [row["status"] for row in read_shape_csv(tmp_path / "remote" / "shape.csv")]
+    assert len(status) > 150 and status.count("ok") >= 0.9 * len(status), status[:20]
+
+
 def test_view_serves_a_remote_robot_and_lists_robots(tmp_path, zconf):
     import urllib.request
 
@@ -330,31 +349,25 @@ def test_frames_are_the_servers_bytes_with_the_chain_and_view_serves_them_exactl
                                             "--quiet", "--port", http, "--publish", "zenoh", "--seconds", "8",
                                             *loopback(zconf, connect=port)), stderr=subprocess.PIPE, text=True)
     viewer = None
-    served: list[bytes] = []
+    deadline = time.monotonic() + 30
 
-    def api_frame(where: int) -> bytes | None:
-        try:
-            return urllib.request.urlopen(f"http://127.0.0.1:{where}/api/frame", timeout=2).read()
-        except OSError:
-            return None
+    def api_frames(where: int, proc: subprocess.Popen, count: int) -> list[bytes]:
+        """``count`` responses of GET /api/frame of the server on port ``where`` (run by ``proc``)."""
+        out: list[bytes] = []
+        while len(out) < count:
+            try:
+                out.append(urllib.request.urlopen(f"http://127.0.0.1:{where}/api/frame", timeout=2).read())
+            except OSError:
+                pass
+            assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
+            time.sleep(0.03)
+        return out
 
     try:
-        deadline = time.monotonic() + 30
-        while len(served) < 20:
-            data = api_frame(http)
-            if data is not None:
-                served.append(data)
-            assert time.monotonic() < deadline and publisher.poll() is None, publisher.stderr.read()
-            time.sleep(0.02)
+        served = api_frames(http, publisher, 20)
         viewer = subprocess.Popen(snakesense("view", "python-n4", "--port", view_http, "--seconds", "20",
                                              *loopback(zconf, connect=port)), stderr=subprocess.PIPE, text=True)
-        viewed: list[bytes] = []
-        while len(viewed) < 10:
-            data = api_frame(view_http)
-            if data is not None:
-                viewed.append(data)
-            assert time.monotonic() < deadline and viewer.poll() is None, viewer.stderr.read()
-            time.sleep(0.05)
+        viewed = api_frames(view_http, viewer, 10)
         time.sleep(0.3)  # the last frames served have reached this subscriber too
     finally:
         if viewer is not None:

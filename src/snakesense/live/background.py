@@ -77,12 +77,21 @@ class FrameCopy:
                                     calibration=self.calibration)
 
 
+@dataclass(frozen=True, slots=True)
+class SamplesRead:
+    """A batch of samples as read, with the source's clock less time.monotonic() at the read: the time on
+    the samples' clock at any later moment is time.monotonic() + clock_offset_s."""
+
+    samples: list[Sample]
+    clock_offset_s: float
+
+
 _STOP = object()
 
 
 class BackgroundOutput:
     """A pipeline output with a worker thread (module docstring). Subclasses implement
-    ``handle_frame(FrameCopy)``, ``handle_samples(list[Sample])``, and may implement
+    ``handle_frame(FrameCopy)``, ``handle_samples(list[Sample], clock_offset_s)``, and may implement
     ``handle_end()`` (the source ended), ``tick(now_s)`` (called at least every ``tick_s``) and
     ``finish()`` (in the worker, after the last item).
     """
@@ -116,9 +125,9 @@ class BackgroundOutput:
         except queue.Full:
             self.frames_dropped += 1
 
-    def on_samples(self, samples: list[Sample]) -> None:
+    def on_samples(self, samples: list[Sample], clock_offset_s: float = 0.0) -> None:
         try:
-            self._queue.put_nowait(samples)
+            self._queue.put_nowait(SamplesRead(samples, clock_offset_s))
             self.batches_queued += 1
         except queue.Full:
             self.batches_dropped += 1
@@ -147,8 +156,8 @@ class BackgroundOutput:
                     break
                 if type(item) is FrameCopy:
                     self.handle_frame(item)
-                elif type(item) is list:
-                    self.handle_samples(item)
+                elif type(item) is SamplesRead:
+                    self.handle_samples(item.samples, item.clock_offset_s)
                 elif item == "end":
                     self.handle_end()
                 now = time.monotonic()
@@ -169,7 +178,7 @@ class BackgroundOutput:
     def handle_frame(self, frame: FrameCopy) -> None:
         raise NotImplementedError
 
-    def handle_samples(self, samples: list[Sample]) -> None:
+    def handle_samples(self, samples: list[Sample], clock_offset_s: float) -> None:
         raise NotImplementedError
 
     def handle_end(self) -> None:

@@ -30,7 +30,7 @@ class McapRecording(BackgroundOutput):
         self._encoder = FrameEncoder(robot.modules)
         self.start()
 
-    def handle_samples(self, samples: list) -> None:
+    def handle_samples(self, samples: list, clock_offset_s: float) -> None:
         self.log.write_samples(samples)
 
     def handle_frame(self, f: FrameCopy) -> None:
@@ -73,7 +73,7 @@ class FoxgloveLive(BackgroundOutput):
     def url(self) -> str:
         return f"ws://{host_for_url(self.host)}:{self.port}"
 
-    def handle_samples(self, samples: list) -> None:
+    def handle_samples(self, samples: list, clock_offset_s: float) -> None:
         from ..io.samples import encode_samples
 
         self.channels.log_samples(encode_samples(samples, 0, sent_s=samples[-1].t_s))

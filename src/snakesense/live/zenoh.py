@@ -28,7 +28,8 @@ from .background import BackgroundOutput, FrameCopy
 from .server import API_VERSION, robot_description
 
 STATUS_PERIOD_S = 1.0
-_READY = struct.Struct("<d")  # a frame's attachment: its result's ready time, the publisher's time.monotonic()
+_READY = struct.Struct("<d")  # the attachment of a frame (its result's ready time) and of a sample batch (when sent):
+                              # the publisher's time.monotonic()
 
 
 class ZenohPublisher(BackgroundOutput):
@@ -95,11 +96,12 @@ class ZenohPublisher(BackgroundOutput):
         self.frames_published += 1
         self.bytes_published += len(data)
 
-    def handle_samples(self, samples: list) -> None:
-        for k in range(0, len(samples), 0xFFFF):
-            data = encode_samples(samples[k:k + 0xFFFF], self._seq, sent_s=time.monotonic())
+    def handle_samples(self, samples: list, clock_offset_s: float) -> None:
+        for k in range(0, len(samples), 0xFFFF):  # sent_s on the samples' clock: their age at sending is sent_s - t_s
+            now = time.monotonic()
+            data = encode_samples(samples[k:k + 0xFFFF], self._seq, sent_s=now + clock_offset_s)
             self._seq += 1
-            self._samples.put(data)
+            self._samples.put(data, attachment=_READY.pack(now))
             self.batches_published += 1
             self.bytes_published += len(data)
         self.samples_published += len(samples)

@@ -2,13 +2,16 @@
 Foxglove; snakesense.live) see every batch the pipeline reads, unchanged and in order, without a
 second reader on the bus or file.
 
-A tap has ``on_samples(samples: list[Sample])``, called in the reading thread (it must be quick:
-the publishers queue the list for their own thread) and ``on_source_end()``, called once when the
-source has ended (a replay is over).
+A tap has ``on_samples(samples: list[Sample], clock_offset_s: float)``, called in the reading thread
+(it must be quick: the publishers queue the list for their own thread) with the source's clock less
+``time.monotonic()`` at the read (so that a sample's age can be told later on the samples' own clock:
+a replay's times are the file's), and ``on_source_end()``, called once when the source has ended (a
+replay is over).
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any, Iterable
 
 from .base import Sample, Source
@@ -45,8 +48,9 @@ class TappedSource(Source):
     def read(self, timeout_s: float) -> list[Sample]:
         out = self.inner.read(timeout_s)
         if out:
+            offset = self.inner.now_s() - time.monotonic()
             for tap in self.taps:
-                tap.on_samples(out)
+                tap.on_samples(out, offset)
         if self.inner.ended and not self._told_end:
             self._told_end = True
             for tap in self.taps:
