@@ -273,6 +273,8 @@ def test_ws_control_messages_and_their_replies(server, robot):
         out["record_bad"] = await next_json(ws, lambda d: "reply" in d)
         await ws.send_str(json.dumps({"cmd": "jump"}))
         out["unknown"] = await next_json(ws, lambda d: "reply" in d)
+        await ws.send_str(json.dumps({"cmd": "view", "robot": "other"}))
+        out["view"] = await next_json(ws, lambda d: "reply" in d)
         await ws.send_str("{not json")
         out["bad"] = await next_json(ws, lambda d: "reply" in d)
         await ws.send_bytes(b"\x00")
@@ -290,7 +292,8 @@ def test_ws_control_messages_and_their_replies(server, robot):
     assert server.commands == [{"cmd": "calibrate"}, {"cmd": "record", "on": True}]
     assert out["record_bad"]["ok"] is False and "on" in out["record_bad"]["error"]
     assert out["unknown"]["reply"] == "jump" and out["unknown"]["ok"] is False
-    assert "known: pause, resume, record, calibrate" in out["unknown"]["error"]
+    assert "known: pause, resume, record, calibrate, view" in out["unknown"]["error"]
+    assert out["view"]["ok"] is False and "its own run's robot" in out["view"]["error"]  # only snakesense view switches
     assert out["bad"]["reply"] is None and out["bad"]["ok"] is False and "not JSON" in out["bad"]["error"]
     assert out["binary"]["ok"] is False
 

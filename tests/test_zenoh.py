@@ -386,3 +386,70 @@ def test_frames_are_the_servers_bytes_with_the_chain_and_view_serves_them_exactl
     for doc in docs:
         validator.validate(doc)
     assert all("chain" in d and "heading_residual_deg" in d["sensors"][0] and d["run_s"] is not None for d in docs)
+
+
+def test_view_switches_to_another_robot_on_the_view_command(tmp_path, zconf):
+    """snakesense view's robot picker: {"cmd": "view", "robot": NAME} shows another robot on the network:
+    /api/robot and the frames are then its own, and every WebSocket is closed (1012) so viewers reload."""
+    import asyncio
+    import urllib.request
+
+    import aiohttp
+
+    port, http = free_port(), free_port()
+    two = tmp_path / "beta.toml"
+    two.write_text('name = "beta"\nmodules = 2\nd1_mm = 20.0\nd2_mm = 20.0\n')
+    publishers = [
+        subprocess.Popen(snakesense("run", ROBOT, "--source", f"replay:{MOTION}", "--no-server", "--quiet",
+                                    "--publish", "zenoh", "--seconds", "30", *loopback(zconf, listen=port))),
+        subprocess.Popen(snakesense("run", two, "--source", "sim", "--no-server", "--quiet", "--publish", "zenoh",
+                                    "--seconds", "30", *loopback(zconf, connect=port)))]
+    viewer = subprocess.Popen(snakesense("view", "python-n4", "--port", http, *loopback(zconf, connect=port)),
+                              stderr=subprocess.PIPE, text=True)
+
+    def get(path: str) -> dict:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                return json.loads(urllib.request.urlopen(f"http://127.0.0.1:{http}{path}", timeout=2).read())
+            except OSError:
+                assert time.monotonic() < deadline and viewer.poll() is None, viewer.stderr.read()
+                time.sleep(0.1)
+
+    async def command(*messages: dict) -> tuple[list[dict], int | None]:
+        replies = []
+        async with aiohttp.ClientSession() as session, session.ws_connect(f"ws://127.0.0.1:{http}/ws") as ws:
+            for message in messages:
+                await ws.send_json(message)
+                while True:
+                    msg = await asyncio.wait_for(ws.receive(), 15)
+                    doc = json.loads(msg.data)
+                    if "reply" in doc:
+                        replies.append(doc)
+                        break
+            while not ws.closed:  # frames until the server closes the link
+                msg = await asyncio.wait_for(ws.receive(), 5)
+                if msg.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED):
+                    break
+            return replies, ws.close_code
+
+    try:
+        assert len(get("/api/frame")["joints_deg"]) == 4
+        deadline = time.monotonic() + 20
+        while [r["name"] for r in get("/api/robots")["robots"]] != ["beta", "python-n4"]:
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        robots = get("/api/robots")
+        assert robots["showing"] == "python-n4" and robots["switchable"] is True
+        replies, code = asyncio.run(command({"cmd": "view", "robot": "nobody"}, {"cmd": "view", "robot": "beta"}))
+        assert replies[0]["ok"] is False and "nobody" in replies[0]["error"]
+        assert replies[1] == {"reply": "view", "ok": True, "robot": "beta"} and code == 1012
+        assert get("/api/robot")["name"] == "beta" and get("/api/robots")["showing"] == "beta"
+        while len(get("/api/frame")["joints_deg"]) != 2:  # the frames of the robot shown now
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+    finally:
+        viewer.kill()
+        for p in publishers:
+            p.kill()
+            p.wait(30)

@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     def started(server: Any, name: str) -> None:
-        print(f"snakesense: robot {name} (zenoh), serving the viewer at {server.url}; Ctrl-C to stop",
+        print(f"snakesense: robot {name} (zenoh): serving the viewer at {server.url}\nsnakesense: Ctrl-C to stop",
               file=sys.stderr, flush=True)
         if args.open:
             webbrowser.open(server.url)

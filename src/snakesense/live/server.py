@@ -36,7 +36,8 @@ from .pipeline import Result, Window
 
 API_VERSION = 1
 STATIC_DIR = Path(__file__).resolve().parent / "static"
-COMMANDS = ("pause", "resume", "record", "calibrate")
+COMMANDS = ("pause", "resume", "record", "calibrate", "view")
+SELECT_TIMEOUT_S = 10.0  # view: asking the other robot for its description, on Zenoh
 CONTROL_TIMEOUT_S = 5.0  # a calibration is given its seconds on top of this
 MAX_QUEUED_REPLIES = 64  # a client that sends commands and reads no replies is disconnected
 
@@ -137,13 +138,17 @@ class Server:
     command dict ({"cmd": "record", "on": true}), returns a concurrent Future of the reply
     (Pipeline.submit). status: returns extra fields for /api/status (the pipeline's figures).
     robots: returns the robots alive on the Zenoh network for /api/robots (404 without it).
+    select_robot: shows another of them (the ``view`` command of ``snakesense view``): called in the
+    loop's thread with the robot's name, returns a concurrent Future of the reply; it calls
+    ``set_robot`` when it switches.
     """
 
     def __init__(self, robot: Robot, *, host: str = "127.0.0.1", port: int = 8080, rate_hz: float = 100.0,
                  max_age_ms: float = 50.0, token: str | None = None, static_dir: str | Path | None = None,
                  control: Callable[[dict], Future] | None = None,
                  status: Callable[[], dict] | None = None,
-                 robots: Callable[[], list[dict]] | None = None) -> None:
+                 robots: Callable[[], list[dict]] | None = None,
+                 select_robot: Callable[[str], Future] | None = None) -> None:
         self.robot = robot
         self.host = host
         self.port = port
@@ -153,6 +158,7 @@ class Server:
         self.control = control
         self.status = status
         self.robots = robots  # the robots alive on the Zenoh network (GET /api/robots), when Zenoh is on
+        self.select_robot = select_robot
         self.paused = False
         self.send_latency_ms = Window()
         self.frames_published = 0
@@ -247,6 +253,26 @@ class Server:
         """A new description of the same robot (e.g. calibrated mountings) for /api/robot."""
         self.robot = robot
         self._robot_json = _encode(robot_description(robot, *self._description_args))
+
+    def set_robot(self, robot: Robot, rate_hz: float | None = None, max_age_ms: float | None = None) -> None:
+        """Show ``robot`` from now on (``snakesense view``'s robot picker): /api/robot describes it, the
+        last frame (the other robot's) is forgotten, and every WebSocket is closed (1012, service
+        restart) so that each viewer reconnects and reads the new /api/robot."""
+        rate_hz = self._description_args[0] if rate_hz is None else rate_hz
+        max_age_ms = self._description_args[1] if max_age_ms is None else max_age_ms
+        self.robot = robot
+        self._description_args = (rate_hz, max_age_ms)
+        self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
+        self._encoder = FrameEncoder(robot.modules)
+        loop = self._loop
+        if loop is not None:
+            def forget() -> None:
+                self._pending = self._latest = None
+                for client in list(self._clients):
+                    loop.call_later(0.2, lambda ws=client.ws: asyncio.ensure_future(  # after the command's reply
+                        ws.close(code=WSCloseCode.SERVICE_RESTART, message=b"another robot")))
+
+            loop.call_soon_threadsafe(forget)
 
     def on_result(self, result: Result) -> None:
         """Serialise the frame once and hand it to the loop (at most one wake-up pending)."""
@@ -377,7 +403,8 @@ class Server:
         if self.robots is None:
             return web.json_response({"error": "no robot list: Zenoh is not on (run --publish zenoh, "
                                       "--source zenoh:ROBOT or snakesense view)"}, status=404)
-        doc = {"api_version": API_VERSION, "robots": self.robots()}
+        doc = {"api_version": API_VERSION, "robots": self.robots(), "showing": self.robot.name,
+               "switchable": self.select_robot is not None}
         return web.Response(body=_encode(doc), content_type="application/json", headers={"Cache-Control": "no-store"})
 
     # ---- WebSocket ----
@@ -456,6 +483,18 @@ class Server:
             if not isinstance(command.get("on"), bool):
                 return {"reply": name, "ok": False, "error": 'record needs "on": true or false'}
             return await self._control(name, {"on": command["on"]}, CONTROL_TIMEOUT_S, "recording is not available")
+        if name == "view":
+            robot = command.get("robot")
+            if not isinstance(robot, str) or not robot:
+                return {"reply": name, "ok": False, "error": 'view needs "robot": the name of a robot on the network'}
+            if self.select_robot is None:
+                return {"reply": name, "ok": False, "error": "this server shows its own run's robot; snakesense view "
+                                                            "shows any robot on the network"}
+            try:
+                reply = await asyncio.wait_for(asyncio.wrap_future(self.select_robot(robot)), SELECT_TIMEOUT_S)
+            except asyncio.TimeoutError:
+                return {"reply": name, "ok": False, "error": f"robot {robot!r} did not answer in time"}
+            return {"reply": name, **reply}
         return {"reply": name, "ok": False, "error": f"unknown command {name!r}; known: {', '.join(COMMANDS)}"}
 
     async def _control(self, name: str, fields: dict, timeout_s: float, unavailable: str) -> dict:

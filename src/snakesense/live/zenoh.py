@@ -303,42 +303,69 @@ def _latency_ms(data: bytes) -> float:
 
 
 def view(name: str | None, options: ZenohOptions | None = None, *, host: str = "127.0.0.1", port: int = 8080,
-         stop: threading.Event | None = None, seconds: float | None = None, wait_s: float = 5.0,
+         stop: threading.Event | None = None, seconds: float | None = None, wait_s: float = 10.0,
          on_started: Callable[[Any, str], None] | None = None) -> int:
     """Serve the viewer (snakesense.live.server) on a remote robot's frames until ``stop`` (or ``seconds``):
-    ROBOT, or the only robot alive on the network (waiting up to ``wait_s`` for one). Returns the frames
-    shown."""
+    ROBOT, or the only robot alive on the network (waiting up to ``wait_s`` for it to appear); the viewer's ``view``
+    command (its robot picker, from /api/robots) shows another. Returns the frames shown."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from .server import Server
 
     stop = stop if stop is not None else threading.Event()
     options = options or ZenohOptions()
     directory = RobotDirectory(options)
     session = shared_session(options)
-    shapes = server = None
+    server = None
+    showing: dict[str, Any] = {"shapes": None, "frames": 0}
+    switching = ThreadPoolExecutor(1, thread_name_prefix="snakesense-view")
+    lock = threading.Lock()
+
+    def show(robot_name: str, robot: Robot, doc: dict) -> None:
+        with lock:
+            if showing["shapes"] is not None:  # another robot than the one shown: the server switches too
+                showing["shapes"].close()
+                showing["frames"] += showing["shapes"].frames
+                server.set_robot(robot, doc.get("rate_hz", 100.0), doc.get("max_age_ms", 50.0))
+            showing["name"] = robot_name
+            showing["shapes"] = RemoteShapes(session, robot_name, server.on_frame_json)
+
+    def select(robot_name: str) -> dict:
+        try:
+            if robot_name != showing["name"]:
+                show(robot_name, *remote_robot(session, check_robot_name(robot_name)))
+        except ValueError as e:
+            return {"ok": False, "error": str(e)}
+        return {"ok": True, "robot": robot_name}
+
     try:
+        deadline = time.monotonic() + wait_s  # for the robot (or any, without a name) to appear
+        while (name not in directory.names() if name is not None else not directory.names()) \
+                and time.monotonic() < deadline and not stop.is_set():
+            time.sleep(0.05)
         if name is None:
-            deadline = time.monotonic() + wait_s
-            while not directory.names() and time.monotonic() < deadline and not stop.is_set():
-                time.sleep(0.05)
             names = directory.names()
             if len(names) != 1:
                 raise ValueError("no robot is publishing on the network (liveliness snakesense/*)" if not names else
                                  f"several robots are publishing: {', '.join(names)}; name one")
             name = names[0]
         robot, doc = remote_robot(session, check_robot_name(name))
-        holder: dict = {}
+        showing["name"] = name
         server = Server(robot, host=host, port=port, rate_hz=doc.get("rate_hz", 100.0),
                         max_age_ms=doc.get("max_age_ms", 50.0), robots=directory.robots,
-                        status=lambda: {"source": f"zenoh:{name}", "remote": holder["shapes"].status})
+                        select_robot=lambda robot_name: switching.submit(select, robot_name),
+                        status=lambda: {"source": f"zenoh:{showing['name']}",
+                                        "remote": getattr(showing["shapes"], "status", None)})
         server.start()
-        shapes = holder["shapes"] = RemoteShapes(session, name, server.on_frame_json)
+        show(name, robot, doc)
         if on_started is not None:
             on_started(server, name)
         stop.wait(seconds)
-        return shapes.frames
+        return showing["frames"] + showing["shapes"].frames
     finally:
-        if shapes is not None:
-            shapes.close()
+        switching.shutdown(wait=True, cancel_futures=True)
+        if showing["shapes"] is not None:
+            showing["shapes"].close()
         if server is not None:
             server.close()
         release_session(session)
