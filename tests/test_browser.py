@@ -25,6 +25,7 @@ import queue
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -203,6 +204,44 @@ def test_viewer_passes_the_token_on_a_non_local_bind(node: str, run_cmd: list[st
     finally:
         server.stop()
     assert any(c["name"] == "the page passes its token on to /api and /ws" for c in result["checks"])
+
+
+def test_the_robot_picker_of_snakesense_view_switches_robots(node: str, long_recording: Path, tmp_path: Path) -> None:
+    """`snakesense view` with two robots on Zenoh (loopback only, scouting off): the page's robot picker
+    lists both, and choosing the other brings the page back live on it (its name, its 2 joints)."""
+    zenoh = pytest.importorskip("zenoh")  # noqa: F841
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        zport = s.getsockname()[1]
+    conf = ROOT / "examples" / "zenoh-loopback.json5"
+    beta = tmp_path / "beta.toml"
+    beta.write_text('name = "beta"\nmodules = 2\nd1_mm = 20.0\nd2_mm = 20.0\n')
+    snakesense = [sys.executable, "-m", "snakesense"]
+    network = ["--zenoh-config", str(conf)]
+    procs = [subprocess.Popen([*snakesense, "run", str(ROBOT), "--source", f"replay:{long_recording}", "--no-server",
+                               "--quiet", "--publish", "zenoh", *network, "--zenoh-listen", f"tcp/127.0.0.1:{zport}"]),
+             subprocess.Popen([*snakesense, "run", str(beta), "--source", "sim", "--no-server", "--quiet", "--publish",
+                               "zenoh", *network, "--zenoh-connect", f"tcp/127.0.0.1:{zport}"])]
+    viewer = subprocess.Popen([*snakesense, "view", "python-n4", "--port", "0", *network, "--zenoh-connect",
+                               f"tcp/127.0.0.1:{zport}"], stderr=subprocess.PIPE, text=True)
+    procs.append(viewer)
+    try:
+        url = None
+        for line in viewer.stderr:
+            if m := URL_LINE.search(line):
+                url = m.group(1)
+                break
+        assert url, "snakesense view printed no address"
+        result = run_e2e(node, url, "--pick-robot", "beta")
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    assert result["pick"]["before"]["name"].startswith("python-n4 ") and result["pick"]["after"]["joints"] == 2
 
 
 def test_the_demo_in_the_viewer_stays_in_view_and_shows_the_runs_time(node: str, run_cmd: list[str],

@@ -23,7 +23,9 @@
 // show the drawing, G and everything it can reach must be in view (--watch-s: G over that many
 // seconds), the time shown must be the run's (run_s); a lost WebGL context must be said in the
 // pane and drawn again when restored (while paused). --no-webgl: Chromium cannot start WebGL
-// at all: the pane must say why and the numbers must still update.
+// at all: the pane must say why and the numbers must still update. --pick-robot NAME (a server of
+// `snakesense view` with several robots on Zenoh): the robot picker must list NAME; choosing it must
+// bring the page back live on that robot (its name, its joints); the other steps are left out.
 // The last line of stdout is "RESULT " + JSON. Exit status 0 = all checks passed.
 
 import { mkdirSync } from "node:fs";
@@ -44,6 +46,7 @@ const { values: opt } = parseArgs({
     "slow-robot-ms": { type: "string", default: "0" },
     "watch-s": { type: "string", default: "1" },
     "no-webgl": { type: "boolean", default: false },
+    "pick-robot": { type: "string" },
     width: { type: "string", default: "1400" },
     height: { type: "string", default: "860" },
   },
@@ -176,6 +179,27 @@ async function main() {
     const time = await page.evaluate(() => ({ flags: document.getElementById("flags").textContent, run_s: Number(document.getElementById("g-pose").dataset.runS), t_s: Number(document.getElementById("g-pose").dataset.tS) }));
     result.time = time;
     check("the time shown is the run's (run_s), not the source's clock", /^run \d/.test(time.flags ?? "") && time.run_s >= 0 && time.run_s < 600, time);
+
+    if (opt["pick-robot"]) {
+      const name = opt["pick-robot"];
+      await page.waitForFunction(() => !document.getElementById("robot-picker").hidden, null, { timeout: TIMEOUT_MS });
+      const listed = await page.$$eval("#robot-select option", (os) => os.map((o) => o.value));
+      check("the robot picker lists the robots on the network", listed.includes(name), { listed });
+      const before = await page.evaluate(() => ({ connects: window.snakesenseViewer.perf.connects, name: document.getElementById("robot-name").textContent, joints: document.getElementById("joints-body").rows.length }));
+      await page.selectOption("#robot-select", name);
+      await page.waitForFunction(
+        ([n, c]) => document.getElementById("robot-name").textContent.startsWith(`${n} `) && window.snakesenseViewer.perf.connects > c && document.body.dataset.link === "live",
+        [name, before.connects],
+        { timeout: TIMEOUT_MS, polling: 100 },
+      );
+      await waitSeqAdvance(page, 5, "frames of the robot picked");
+      const after = await page.evaluate(() => ({ name: document.getElementById("robot-name").textContent, joints: document.getElementById("joints-body").rows.length, message: document.getElementById("message").textContent, picked: document.getElementById("robot-select").value }));
+      result.pick = { before, after };
+      check("the page shows the robot picked", after.name.startsWith(`${name} `) && after.picked === name && after.joints !== before.joints, result.pick);
+      check("no errors in the page", errors.length === 0, { errors });
+      result.ok = true;
+      return;
+    }
 
     if (Number(opt["perf-s"]) > 0) {
       result.perf = await measure(page, Number(opt["perf-s"]));

@@ -7,7 +7,7 @@ import { Connection, browserDeps } from "./connection";
 import { calibrateText, calibrationProgressText, replyText } from "./format";
 import { Panels } from "./panels";
 import { GPlot } from "./plot";
-import { sameGeometry, type Frame, type RobotInfo } from "./protocol";
+import { parseRobots, sameGeometry, type Frame, type RobotInfo, type RobotsInfo } from "./protocol";
 import { PointRing } from "./ring";
 import { probeRenderer, RobotScene } from "./scene";
 import { apiUrl, tokenFromSearch, wsUrl } from "./urls";
@@ -17,6 +17,7 @@ const PLOT_INTERVAL_MS = 50;
 const TRAIL_WINDOW_S = 5;
 const PLOT_WINDOW_S = 10;
 const PERF_SAMPLES = 600;
+const ROBOTS_INTERVAL_MS = 2000; // the robots on the network (GET /api/robots) are looked at this often
 
 const panels = new Panels();
 const canvas = document.getElementById("view") as HTMLCanvasElement;
@@ -144,6 +145,39 @@ document.getElementById("calibrate")!.addEventListener("click", () => {
   void send({ cmd: "calibrate", seconds: CALIBRATE_S }, (CALIBRATE_S + 10) * 1000);
 });
 document.getElementById("reset-view")!.addEventListener("click", () => scene?.resetView());
+
+// The robot picker: with `snakesense view` (Zenoh), the robots alive on the network; choosing one sends
+// `view` and the server, once it shows that robot, closes the link: the viewer reconnects and reads the
+// new /api/robot. Hidden where there is no choice (one robot, or a server that shows its own run's).
+const picker = document.getElementById("robot-picker")!;
+const robotSelect = document.getElementById("robot-select") as HTMLSelectElement;
+let robotsServed = true; // until /api/robots answers 404 (Zenoh off)
+
+function showRobots(info: RobotsInfo): void {
+  const names = info.robots.map((r) => r.name);
+  if (info.showing !== null && !names.includes(info.showing)) names.unshift(info.showing); // shown, but gone
+  picker.hidden = !info.switchable || names.length < 2;
+  if (Array.from(robotSelect.options, (o) => o.value).join("\n") !== names.join("\n")) {
+    robotSelect.replaceChildren(...names.map((name) => new Option(name, name)));
+  }
+  if (info.showing !== null && document.activeElement !== robotSelect) robotSelect.value = info.showing;
+}
+
+async function refreshRobots(): Promise<void> {
+  try {
+    const response = await fetch(apiUrl(location, "robots", token), { cache: "no-store" });
+    if (response.status === 404) robotsServed = false;
+    else if (response.ok) showRobots(parseRobots(await response.json()));
+  } catch {
+    /* the server is away: the link's state says so */
+  }
+}
+
+robotSelect.addEventListener("change", () => void send({ cmd: "view", robot: robotSelect.value }, 12000));
+window.setInterval(() => {
+  if (robotsServed) void refreshRobots();
+}, ROBOTS_INTERVAL_MS);
+void refreshRobots();
 
 let lastRaf = 0, lastPanels = 0, lastPlot = 0, lastRate = 0, receivedAtRate = 0, rafAtRate = 0;
 function tick(now: number): void {

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { checkFrame, frameIsValid, parseFrame, parseMessage, parseRobot, ProtocolError, sameGeometry } from "./protocol";
+import { checkFrame, frameIsValid, parseFrame, parseMessage, parseRobot, parseRobots, ProtocolError, sameGeometry } from "./protocol";
 import { chainFrameJson, frameJson, ROBOT } from "./testing/fixtures";
 
 const copy = <T>(x: T): T => JSON.parse(JSON.stringify(x)) as T;
@@ -13,6 +13,38 @@ function errorOf(f: () => unknown): string {
   }
   throw new Error("did not throw");
 }
+
+describe("parseRobots", () => {
+  const doc = {
+    api_version: 1,
+    robots: [
+      { name: "alpha", key: "snakesense/alpha", alive_s: 12.5, status: null },
+      { name: "beta", key: "snakesense/beta", alive_s: 0.25, status: { state: "running" } },
+    ],
+    showing: "alpha",
+    switchable: true,
+  };
+
+  it("reads the /api/robots document", () => {
+    expect(parseRobots(copy(doc))).toEqual({
+      robots: [
+        { name: "alpha", alive_s: 12.5 },
+        { name: "beta", alive_s: 0.25 },
+      ],
+      showing: "alpha",
+      switchable: true,
+    });
+    const older = copy(doc) as Record<string, unknown>; // a server without the picker's fields: nothing to switch
+    delete older.showing;
+    delete older.switchable;
+    expect(parseRobots(older)).toMatchObject({ showing: null, switchable: false });
+  });
+
+  it("names the field at fault", () => {
+    expect(errorOf(() => parseRobots({ ...copy(doc), robots: [{ name: 3, alive_s: 1 }] }))).toContain("robots[0].name");
+    expect(errorOf(() => parseRobots({ ...copy(doc), api_version: 2 }))).toContain("api_version");
+  });
+});
 
 describe("parseRobot", () => {
   it("reads the /api/robot document", () => {

@@ -217,6 +217,28 @@ export function parseRobot(json: unknown): RobotInfo {
   };
 }
 
+/** GET /api/robots (a server with Zenoh on): the robots alive on the network, which one it shows, and
+ * whether it can show another (`snakesense view`: the `view` command). */
+export interface RobotsInfo {
+  robots: { name: string; alive_s: number }[];
+  showing: string | null;
+  switchable: boolean;
+}
+
+export function parseRobots(json: unknown): RobotsInfo {
+  const o = object(json, "robots");
+  const version = int(field(o, "api_version", ""), "api_version");
+  if (version !== API_VERSION) throw new ProtocolError("api_version", `this viewer speaks version ${API_VERSION}, the server ${version}`);
+  return {
+    robots: array(field(o, "robots", ""), "robots").map((v, i) => {
+      const r = object(v, `robots[${i}]`);
+      return { name: str(field(r, "name", `robots[${i}]`), `robots[${i}].name`), alive_s: num(field(r, "alive_s", `robots[${i}]`), `robots[${i}].alive_s`) };
+    }),
+    showing: o.showing === undefined || o.showing === null ? null : str(o.showing, "showing"),
+    switchable: o.switchable === true,
+  };
+}
+
 const STATUSES: readonly string[] = ["ok", "stale", "missing"];
 
 /**
