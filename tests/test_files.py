@@ -99,8 +99,9 @@ def test_mcap_samples_exact_and_replayed(angles_mcap, robot, motion):
 def test_record_mcap_then_run_equals_the_original(tmp_path):
     short = tmp_path / "short.csv"
     short.write_text("\n".join(MOTION.read_text().splitlines()[:201]) + "\n")
-    snakesense("record", "--source", f"replay:{short}", "--robot", ROBOT, "-o", tmp_path / "cap.mcap", "--fast",
-               "--quiet")
+    said = subprocess.run([sys.executable, "-m", "snakesense", "record", "--source", f"replay:{short}", "--robot",
+                           ROBOT, "-o", tmp_path / "cap.mcap", "--fast"], capture_output=True, text=True, timeout=120)
+    assert said.returncode == 0 and "recorded 1000 samples in" in said.stderr, said.stderr  # 200 rows of 5 sensors
     for name, src in (("from_mcap", tmp_path / "cap.mcap"), ("from_csv", short)):
         snakesense("run", ROBOT, "--source", f"replay:{src}", "--fast", "--no-server", "--quiet", "--record",
                    tmp_path / name)
