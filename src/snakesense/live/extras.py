@@ -88,9 +88,10 @@ def setup_extras(robot: Robot, source: str | Source, *, publish: str | None = No
         raise ValueError(f"--publish {publish!r}: unknown; available: {', '.join(PUBLISHERS)}")
     if mcap and record is None:
         raise ValueError("--mcap writes DIR/run.mcap of a recording: give --record DIR")
-    if mcap and (Path(record) / "run.mcap").exists():
-        raise FileExistsError(17, "a recording is already there (choose another directory)",
-                              str(Path(record) / "run.mcap"))
+    for name in ("run.mcap", "angles.csv", "shape.csv") if mcap else ():  # before run.mcap is begun
+        if (Path(record) / name).exists():
+            raise FileExistsError(17, "a recording is already there (choose another directory)",
+                                  str(Path(record) / name))
     extras = Extras(source, zenoh=zenoh)
     try:
         if isinstance(source, str) and source.startswith("zenoh:"):
