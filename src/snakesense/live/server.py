@@ -268,7 +268,8 @@ class Server:
         if loop is not None:
             def forget() -> None:
                 self._pending = self._latest = None
-                for client in list(self._clients):
+                clients, self._clients = self._clients, set()  # no frame of the new robot to a page of the old
+                for client in clients:
                     loop.call_later(0.2, lambda ws=client.ws: asyncio.ensure_future(  # after the command's reply
                         ws.close(code=WSCloseCode.SERVICE_RESTART, message=b"another robot")))
 
