@@ -3,6 +3,7 @@
     .venv/bin/python bench/bench_distributed.py                 # everything, 3 rounds (about 25 minutes)
     .venv/bin/python bench/bench_distributed.py --quick         # every part once, short (under a minute)
     .venv/bin/python bench/bench_distributed.py --only latency,cpu --repeats 5
+    .venv/bin/python bench/bench_distributed.py --render bench/results/distributed.json   # the tables again
 
 n = 20 modules (21 sensors) at 100 Hz, on loopback only (explicit tcp/127.0.0.1 endpoints, multicast
 scouting off). The robot is `snakesense run --source replay:ANGLES.csv --no-server --publish zenoh` in a
@@ -31,6 +32,7 @@ bench/results/distributed.md and .json (git-ignored: numbers belong to a machine
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import os
 import re
@@ -322,35 +324,32 @@ def files_round(tmp: Path, chunks: list) -> dict:
 
 # ---- rounds, best and median ----
 
-def best_median(values: list[float], best: Callable = min) -> str:
+def best_median(values: list[float], decimals: int, best: Callable = min) -> str:
+    """``best (median)`` of the rounds' values, with ``decimals`` (0: a count)."""
     values = [v for v in values if v == v]
     if not values:
         return "-"
-    b, m = best(values), float(np.median(values))
-    if all(float(v).is_integer() for v in values) and float(m).is_integer():  # counts
-        return f"{int(b):,} ({int(m):,})"
-    digits = 3 if max(abs(b), abs(m)) < 10 else 1 if max(abs(b), abs(m)) < 1000 else 0
-    return f"{b:,.{digits}f} ({m:,.{digits}f})"
+    return f"{best(values):,.{decimals}f} ({float(np.median(values)):,.{decimals}f})"
 
 
 def latency_table(rounds: list[dict]) -> list[str]:
     lines = ["## Latency at 100 Hz, n = 20, two processes", "",
-             "Best round (median of the rounds in parentheses); a round's figures are over its frames after the "
+             "Best round (median of the rounds in parentheses), ms; a round's figures are over its frames after the "
              "warm-up.", "",
-             "| case | result ready -> received p50 ms | p99 ms | max ms | sample batch sent -> received p50 / p99 ms "
-             "| publisher's pipeline arrival -> result p50 / p99 ms | publisher's overruns, skipped ticks |",
+             "| case | result ready -> received p50 | p99 | max | sample batch sent -> received p50 / p99 "
+             "| publisher's pipeline arrival -> result p50 / p99 | publisher's overruns / skipped ticks, by round |",
              "|---|---|---|---|---|---|---|"]
     for case in LATENCY_CASES:
         rs = [r[case] for r in rounds]
         pipe = [r["pipeline"] for r in rs]
-        pipeline = (f"{best_median([p['p50'] for p in pipe])} / {best_median([p['p99'] for p in pipe])}")
-        flaws = ", ".join(f"{p['overruns']}, {p['skipped']}" for p in pipe)
+        pipeline = f"{best_median([p['p50'] for p in pipe], 2)} / {best_median([p['p99'] for p in pipe], 2)}"
+        flaws = ", ".join(f"{p['overruns']} / {p['skipped']}" for p in pipe)
         if "frames" in rs[0]:
             f, s = [r["frames"] for r in rs], [r["samples"] for r in rs]
             lines.append(f"| {case} ({int(np.median([x['count'] for x in f]))} frames a round) | "
-                         f"{best_median([x['p50'] for x in f])} | {best_median([x['p99'] for x in f])} | "
-                         f"{best_median([x['max'] for x in f])} | {best_median([x['p50'] for x in s])} / "
-                         f"{best_median([x['p99'] for x in s])} | {pipeline} | {flaws} |")
+                         f"{best_median([x['p50'] for x in f], 2)} | {best_median([x['p99'] for x in f], 2)} | "
+                         f"{best_median([x['max'] for x in f], 1)} | {best_median([x['p50'] for x in s], 2)} / "
+                         f"{best_median([x['p99'] for x in s], 2)} | {pipeline} | {flaws} |")
         else:
             lines.append(f"| {case} | - | - | - | - | {pipeline} | {flaws} |")
     return lines + [""]
@@ -361,25 +360,25 @@ def cpu_table(rounds: list[dict]) -> list[str]:
              "| case | CPU %: best (median) | wall s (median) |", "|---|---|---|"]
     for case in CPU_CASES:
         rs = [r[case] for r in rounds]
-        lines.append(f"| {case} | {best_median([r['cpu_pct'] for r in rs])} | "
+        lines.append(f"| {case} | {best_median([r['cpu_pct'] for r in rs], 1)} | "
                      f"{float(np.median([r['wall_s'] for r in rs])):.1f} |")
     return lines + [""]
 
 
-def robots_table(rounds: list[dict]) -> list[str]:
+def robots_table(rounds: list[dict], cores: int) -> list[str]:
     r0 = rounds[0]
     lines = [f"## {r0['robots']} robots (n = 20, 100 Hz each) on one machine, one subscriber to snakesense/*/shape",
              "",
              f"Over the window in which all of them run ({min(r['window_s'] for r in rounds):.1f} s or more); the "
-             f"{r0['robots']} publishers and the subscriber share {os.cpu_count()} cores. Best round (median).", "",
+             f"{r0['robots']} publishers and the subscriber share {cores} cores. Best round (median).", "",
              "| robots received | frames/s in all | frames per robot in the window, fewest / most | lost (seq gaps) "
              "| latency p50 ms | p99 ms |", "|---|---|---|---|---|---|",
              f"| {min(r['robots_received'] for r in rounds)} of {r0['robots']} | "
-             f"{best_median([r['frames_per_s'] for r in rounds], max)} | "
-             f"{best_median([r['per_robot_min'] for r in rounds], max)} / "
-             f"{best_median([r['per_robot_max'] for r in rounds], max)} | "
-             f"{best_median([r['lost'] for r in rounds])} | {best_median([r['latency']['p50'] for r in rounds])} | "
-             f"{best_median([r['latency']['p99'] for r in rounds])} |", ""]
+             f"{best_median([r['frames_per_s'] for r in rounds], 1, max)} | "
+             f"{best_median([r['per_robot_min'] for r in rounds], 0, max)} / "
+             f"{best_median([r['per_robot_max'] for r in rounds], 0, max)} | "
+             f"{best_median([r['lost'] for r in rounds], 0)} | {best_median([r['latency']['p50'] for r in rounds], 2)} | "
+             f"{best_median([r['latency']['p99'] for r in rounds], 2)} |", ""]
     return lines
 
 
@@ -388,13 +387,32 @@ def files_table(rounds: list[dict], frames: int) -> list[str]:
     csv_s = [r[FILE_WRITERS[0]]["seconds"] for r in rounds]
     lines = [f"## Writing a {hours:g}-hour recording at 100 Hz, n = 20 ({frames:,} frames): angles and shape", "",
              "The writers' own time (the shape computed beforehand); best round (median).", "",
-             "| writer | seconds | frames/s | x the CSV writer's time | MB |", "|---|---|---|---|---|"]
+             "| writer | seconds | frames/s | time / the CSV writer's (same round) | MB |", "|---|---|---|---|---|"]
     for name in FILE_WRITERS:
         secs = [r[name]["seconds"] for r in rounds]
         ratio = [s / c for s, c in zip(secs, csv_s)]  # side by side in one round
-        lines.append(f"| {name} | {best_median(secs)} | {best_median([frames / s for s in secs], max)} | "
-                     f"{best_median(ratio)} | {rounds[0][name]['mb']:.0f} |")
+        lines.append(f"| {name} | {best_median(secs, 1)} | {best_median([frames / s for s in secs], 0, max)} | "
+                     f"{best_median(ratio, 2)} | {rounds[0][name]['mb']:.0f} |")
     return lines + [""]
+
+
+def render(results: dict) -> str:
+    """The markdown tables of a run (``results``: what main() measured, as saved in distributed.json)."""
+    meta = results["meta"]
+    out = ["# snakesense distributed benchmark", "",
+           f"{meta['date']}; {meta['cpu']}, {meta['cores']} cores; eclipse-zenoh {meta['zenoh']}; {meta['repeats']} "
+           f"rounds, live runs of {meta['seconds']:g} s; load average {min(results['load']):.2f} to "
+           f"{max(results['load']):.2f} (1 minute, at the start of each part's round)", ""]
+    for part, rounds in results["rounds"].items():
+        if part == "latency":
+            out += latency_table(rounds)
+        elif part == "cpu":
+            out += cpu_table(rounds)
+        elif part == "robots":
+            out += robots_table(rounds, meta["cores"])
+        else:
+            out += files_table(rounds, meta["frames"])
+    return "\n".join(out) + "\n"
 
 
 def main() -> int:
@@ -406,22 +424,24 @@ def main() -> int:
     parser.add_argument("--hours", type=float, default=1.0, help="length of the files' recording (default 1)")
     parser.add_argument("--quick", action="store_true", help="one round, 3 s runs, 3 robots, a 36 s recording: "
                         "every part's code in under a minute")
+    parser.add_argument("--render", metavar="JSON", help="only print the tables of a saved run (distributed.json)")
     args = parser.parse_args()
+    if args.render:
+        print(render(json.loads(Path(args.render).read_text())), end="")
+        return 0
     if args.quick:
         args.repeats, args.seconds, args.robots, args.hours = 1, 3.0, 3, 0.01
     warmup_s = min(2.0, args.seconds / 3)
     parts = [p for p in ("latency", "cpu", "robots", "files") if p in args.only.split(",")]
-    zenoh = __import__("zenoh")
-    header = ["# snakesense distributed benchmark", "",
-              f"{time.strftime('%Y-%m-%d %H:%M')}; {cpu_model()}, {os.cpu_count()} cores; load average at the start "
-              f"{os.getloadavg()[0]:.2f}; eclipse-zenoh {getattr(zenoh, '__version__', '?')}; {args.repeats} rounds, "
-              f"live runs of {args.seconds:g} s", ""]
-    results: dict = {"rounds": {p: [] for p in parts}, "load": []}
+    frames = int(round(args.hours * 3600 * RATE_HZ))
+    meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "cpu": cpu_model(), "cores": os.cpu_count(),
+            "zenoh": importlib.metadata.version("eclipse-zenoh"), "repeats": args.repeats, "seconds": args.seconds,
+            "frames": frames}
+    results: dict = {"meta": meta, "rounds": {p: [] for p in parts}, "load": []}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         names = [f"r{k}" for k in range(max(1, args.robots))]
         csv, robots = make_inputs(tmp, args.seconds + 10, names)
-        frames = int(round(args.hours * 3600 * RATE_HZ))
         chunks = file_inputs(frames) if "files" in parts else []
         for k in range(args.repeats):
             for part in parts:  # the parts interleaved round by round, the cases within each part
@@ -437,12 +457,7 @@ def main() -> int:
                 results["rounds"][part].append(r)
                 print(f"round {k + 1}/{args.repeats} {part}: done (load {os.getloadavg()[0]:.2f})", file=sys.stderr,
                       flush=True)
-    out = header + [f"Load average during the rounds: {min(results['load']):.2f} to {max(results['load']):.2f}.", ""]
-    for part in parts:
-        rounds = results["rounds"][part]
-        out += {"latency": latency_table, "cpu": cpu_table, "robots": robots_table}[part](rounds) \
-            if part != "files" else files_table(rounds, frames)
-    text = "\n".join(out) + "\n"
+    text = render(results)
     results_dir = ROOT / "bench" / "results"
     results_dir.mkdir(exist_ok=True)
     (results_dir / "distributed.md").write_text(text)
