@@ -32,12 +32,8 @@ const ss_chain_settings ss_chain_settings_default = {
 #define LAMBDA_START SS_C(1e-9)
 #define LAMBDA_MIN SS_C(1e-12)
 #define LAMBDA_MAX SS_C(1e8)
-/* relative change of the cost that rounding alone makes: 2^-16 in float, 2^-40 in double */
-#ifdef SS_USE_FLOAT
-#define COST_ROUNDING SS_C(1.52587890625e-5)
-#else
-#define COST_ROUNDING SS_C(9.094947017729282e-13)
-#endif
+/* damping at or below which a step is the Gauss-Newton step to within about 1 % */
+#define LAMBDA_SMALL SS_C(1e-2)
 /* Damping factor that holds an angle at its limit (an active bound). */
 #ifdef SS_USE_FLOAT
 #define FIXED 1e12f
@@ -730,11 +726,12 @@ static int minimise(ss_chain *chain, int *cur, int max_iterations, ss_real toler
                     accepted = 1;
                     lambda = lambda * SS_C(0.1) > LAMBDA_MIN ? lambda * SS_C(0.1) : LAMBDA_MIN;
                     if (moved < tolerance) converged = 1;
-                } else if (moved < tolerance &&
-                           POINT(chain, 1 - *cur)->cost <= POINT(chain, *cur)->cost * (SS_C(1.0) + COST_ROUNDING)) {
-                    /* a step below the tolerance that raised the cost by no more than rounding: the
-                       minimum to working precision, not a reason to shrink the step further (each
-                       retry is a solve and a cost evaluation: up to 20 of them per frame before) */
+                } else if (moved < tolerance && lambda <= LAMBDA_SMALL) {
+                    /* a Gauss-Newton step (damping too small to shorten it) below the tolerance that
+                       did not lower the cost: the point is a minimum to within the tolerance. Its cost
+                       rise is rounding: near a noise-free fit the cost itself is at the rounding floor
+                       (1e-8 in float), so no relative test on it can tell. Shrinking the step further
+                       cost up to 20 solves and cost evaluations per frame. */
                     converged = 1;
                     break;
                 } else {
