@@ -6,21 +6,23 @@
 # with each calibration file; print G's mean absolute error per axis over the motion against the
 # truth, and against an aligned robot (the true mountings) on the same data. SEEDS="1 2 3" to vary;
 # ROBOT=examples/calibration/robot-30deg.toml for the same robot with joints of +-30 deg;
-# ESTIMATOR=chain for the shapes computed by the chain estimator (docs/estimators.md) instead of direct.
-# Writes build/calibration/NAME/seed-N/ under the repository (NAME: the robot file's).
+# ESTIMATOR=chain for the shapes computed by the chain estimator (docs/estimators.md) instead of direct;
+# PROFILE=FILE for another sensor model than profile.toml (docs/simulation.md).
+# Writes build/calibration/ROBOT-PROFILE-ESTIMATOR/seed-N/ under the repository (the files' names).
 set -eu
 cd "$(dirname "$0")/../.."
 BIN=${BIN:-.venv/bin}
 SEEDS=${SEEDS:-"1 2 3 4 5"}
 ESTIMATOR=${ESTIMATOR:-direct}
 HERE=examples/calibration
+PROFILE=${PROFILE:-$HERE/profile.toml}
 ROBOT=${ROBOT:-$HERE/robot.toml}
-TOP=build/calibration/$(basename "$ROBOT" .toml)-$ESTIMATOR
+TOP=build/calibration/$(basename "$ROBOT" .toml)-$(basename "$PROFILE" .toml)-$ESTIMATOR
 for SEED in $SEEDS; do
     OUT=$TOP/seed-$SEED
     rm -rf "$OUT"
     mkdir -p "$OUT"
-    "$BIN/snakesense" simulate "$ROBOT" --profile $HERE/profile.toml --motion random --still 3 \
+    "$BIN/snakesense" simulate "$ROBOT" --profile "$PROFILE" --motion random --still 3 \
         --seconds 30 --seed "$SEED" -o "$OUT/angles.csv" --truth "$OUT/truth.csv" --quiet
     "$BIN/snakesense" calibrate "$ROBOT" --input "$OUT/angles.csv" --window 0:3 \
         -o "$OUT/reference.toml" --quiet
@@ -29,7 +31,7 @@ for SEED in $SEEDS; do
     # without a reference the output states its assumptions (motion.txt); it may refuse (too little motion)
     "$BIN/snakesense" calibrate "$ROBOT" --input "$OUT/angles.csv" --method motion --window 3: \
         -o "$OUT/motion.toml" > "$OUT/motion.txt" 2>&1 || true
-    "$BIN/python" $HERE/table.py aligned "$ROBOT" $HERE/profile.toml "$SEED" "$OUT/aligned.toml"
+    "$BIN/python" $HERE/table.py aligned "$ROBOT" "$PROFILE" "$SEED" "$OUT/aligned.toml"
     "$BIN/snakesense" shape "$ROBOT" "$OUT/angles.csv" -o "$OUT/shape-none.csv" --estimator "$ESTIMATOR" --quiet
     for CAL in aligned reference motion-reference motion; do
         [ -f "$OUT/$CAL.toml" ] || continue
