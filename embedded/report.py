@@ -43,7 +43,7 @@ ICOUNT_NS_PER_INSN = 1        # -icount shift=0
 TRACE_FIRST, TRACE_COUNT = 1, 2   # frames traced per case (frame 0 is the straight robot)
 TARGET_DIRECT_N20_FLOAT = 40_000  # instructions per frame, issue 13
 TARGET_CHAIN_N20_FLOAT_US = 5_000  # us per frame at 168 MHz, issue 13 ("100 Hz with room to spare")
-CHAIN_TARGET_FATAL = False         # reported, not yet failing the run: the chain estimator is new (issue 11)
+CHAIN_TARGET_FATAL = True          # the chain under 5 ms at n = 20 (float): 1.6-1.8 ms since its stop rule was fixed
 QEMU_TIMEOUT_S = 600
 
 
