@@ -186,7 +186,7 @@ def test_run_s_is_the_time_since_the_run_started(tmp_path, robot3, fast):
 
     with open_source(f"replay:{csv}", robot3, fast=fast) as source:
         Pipeline(robot3, source, rate_hz=100.0, outputs=[Keep()]).run(seconds=WAIT_S)
-    assert len(got) >= 20
+    assert len(got) >= 10  # of 30 rows: a loaded machine skips ticks (16 seen once); run_s is the point
     assert got[0][1] == pytest.approx(0.0, abs=1e-3) and got[0][0] == pytest.approx(t_s[0], abs=1e-3)
     for t, run_s in got:
         assert run_s == pytest.approx(t - 1000.0, abs=1e-3)
