@@ -14,6 +14,13 @@ bit, is "stale": its last angles are still given, flagged; a sensor never heard 
 are not a measurement. Gaps in the snakesense CAN sample counter (uint8, wrapping at 256)
 of the Euler frames are counted as drops per sensor; a repeated counter is a duplicate,
 not a drop (a gap of more than 255 samples cannot be seen in the counter).
+
+A node that reboots starts its counter again at 0 (firmware/node/README.md): a counter that
+comes back as 0 with a gap the time since the sensor's previous sample cannot explain (at its
+mean sample interval) is a restart, counted in ``restarts``, not a gap of lost samples; so is
+a timeout frame with the counter 255 (a node that has had no sample since it started) after
+real samples. A restart after a silence of more than about 2.5 s at 100 Hz cannot be told
+from lost samples (the counter wraps) and is counted as drops.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ DEFAULT_MAX_AGE_MS = 50.0
 STATES = ("ok", "stale", "missing")
 _RATE_WINDOW_S = 0.5  # sample rates are counted over the last 0.5 .. 1 s
 _MAX_REREADS = 3  # reads again when a read took over half a period (frames driver)
+_INTERVAL_WEIGHT = 0.05  # the mean sample interval per sensor: an exponential mean of consecutive counters' times
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,7 +49,8 @@ class SensorSummary:
     samples: orientation samples received; rate_hz: orientation samples per second over the
     last 0.5 to 1 s (NaN until then, and for a sensor never heard); drops / duplicates: counter gaps / repeats;
     checksum_flagged: samples whose status had STATUS_CHECKSUM_ERRORS; status: the latest
-    status flags.
+    status flags; restarts: the node's counter began again (a reboot, module docstring);
+    timeout_frames: the node's timeout frames (its sensor silent).
     """
 
     platform: int
@@ -53,6 +62,8 @@ class SensorSummary:
     duplicates: int
     checksum_flagged: int
     status: int
+    restarts: int = 0
+    timeout_frames: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,7 +118,10 @@ class FrameAssembler:
         self._is_quaternion = np.zeros(b, dtype=bool)
         self._t_last = np.full(b, np.nan)
         self._last_counter: list[int | None] = [None] * b
+        self._t_counter = [math.nan] * b  # t_s of the sample with the last counter
+        self._interval_s = [math.nan] * b  # mean time between consecutive counters
         self.drops = np.zeros(b, dtype=np.int64)
+        self.restarts = np.zeros(b, dtype=np.int64)
         self.duplicates = np.zeros(b, dtype=np.int64)
         self.samples = np.zeros(b, dtype=np.int64)
         self.checksum_flagged = np.zeros(b, dtype=np.int64)
@@ -132,21 +146,32 @@ class FrameAssembler:
                 self.checksum_flagged[p] += 1
             if sample.status & STATUS_SENSOR_TIMEOUT:  # a node's timeout frame: status only, no measurement
                 self.timeout_frames[p] += 1
+                if kind == "euler" and sample.counter == 0xFF and self._last_counter[p] not in (None, 0xFF):
+                    self.restarts[p] += 1  # "no sample since I started": the node rebooted
+                    self._last_counter[p] = 0xFF  # its first sample, 0, follows without a gap
                 return
         if kind == "euler" or kind == "quaternion":
             v = sample.values
             if kind == "euler":
                 self._orientation[p, :3] = v
                 self._is_quaternion[p] = False
-                if sample.counter is not None:
+                counter = sample.counter
+                if counter is not None:
                     last = self._last_counter[p]
                     if last is not None:
-                        gap = (sample.counter - last - 1) & 0xFF
-                        if gap == 0xFF:
+                        gap = (counter - last - 1) & 0xFF
+                        if gap == 0:
+                            dt = sample.t_s - self._t_counter[p]
+                            mean = self._interval_s[p]
+                            self._interval_s[p] = dt if mean != mean else mean + _INTERVAL_WEIGHT * (dt - mean)
+                        elif gap == 0xFF:
                             self.duplicates[p] += 1
+                        elif counter == 0 and self._restarted(p, gap, sample.t_s):
+                            self.restarts[p] += 1
                         else:
                             self.drops[p] += gap
-                    self._last_counter[p] = sample.counter
+                    self._last_counter[p] = counter
+                    self._t_counter[p] = sample.t_s
             else:
                 self._orientation[p] = v
                 self._is_quaternion[p] = True
@@ -156,6 +181,21 @@ class FrameAssembler:
             self.gyro_dps[p] = sample.values
         elif kind == "accel":
             self.accel_g[p] = sample.values
+
+    def _restarted(self, p: int, gap: int, t_s: float) -> bool:
+        """Whether a counter of 0 after ``gap`` missing counters is a restart: the time since the
+        previous counter, at the sensor's mean interval, would have lost a number of samples that
+        differs from the gap (modulo 256) by more than 2 + 10 %."""
+        interval = self._interval_s[p]
+        elapsed = t_s - self._t_counter[p]
+        if not (interval > 0 and elapsed == elapsed):
+            return False
+        lost = max(0.0, elapsed / interval - 1.0)
+        tolerance = 2.0 + 0.1 * lost
+        if tolerance >= 128:
+            return False  # too long to tell: the counter has wrapped
+        miss = (gap - round(lost)) % 256
+        return min(miss, 256 - miss) > tolerance
 
     def add_many(self, samples: Iterable[Sample]) -> None:
         for s in samples:
@@ -174,10 +214,11 @@ class FrameAssembler:
                       for a, t in zip(age_ms.tolist(), timeout.tolist()))
         rate = self._rates(t_s)
         drops, status = self.drops.copy(), self.status.copy()
-        sensors = tuple(SensorSummary(p, st, a, int(n), r, int(d), int(dup), int(c), int(s))
-                        for p, (st, a, n, r, d, dup, c, s) in enumerate(zip(
+        sensors = tuple(SensorSummary(p, st, a, int(n), r, int(d), int(dup), int(c), int(s), int(re), int(to))
+                        for p, (st, a, n, r, d, dup, c, s, re, to) in enumerate(zip(
                             state, age_ms.tolist(), self.samples.tolist(), rate, drops.tolist(),
-                            self.duplicates.tolist(), self.checksum_flagged.tolist(), status.tolist())))
+                            self.duplicates.tolist(), self.checksum_flagged.tolist(), status.tolist(),
+                            self.restarts.tolist(), self.timeout_frames.tolist())))
         frame = Frame(float(t_s), self.seq, euler, age_ms, state, drops, status,
                       any(st != "ok" for st in state), sensors, self.seq if tick is None else tick)
         self.seq += 1
