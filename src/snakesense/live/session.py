@@ -15,7 +15,7 @@ from typing import Any, Callable, Iterable
 from ..estimators import make_estimator
 from ..model import Robot
 from ..model.calibration import Calibration
-from ..sources import DEFAULT_MAX_AGE_MS, Source, open_source
+from ..sources import DEFAULT_MAX_AGE_MS, STATUS_NAMES, SensorSummary, Source, open_source
 from .pipeline import DEFAULT_RATE_HZ, Pipeline, PipelineStats
 from .recorder import Recorder
 
@@ -110,9 +110,7 @@ def pipeline_status(pipeline: Pipeline, source: Source) -> dict:
     p50, p99 = s.latency_ms.percentiles()
     c50, c99 = s.cycle_ms.percentiles()
     recorder = pipeline.recorder
-
-    def num(x: float) -> float | None:
-        return None if x != x else round(x, 4)
+    num = _num
 
     return {
         "source": source.uri,
@@ -128,7 +126,20 @@ def pipeline_status(pipeline: Pipeline, source: Source) -> dict:
         "skipped": s.skipped,
         "falling_behind": s.falling_behind(),
         "recording": None if recorder is None else {"dir": str(recorder.directory.resolve()), "rows": recorder.rows},
+        "sensors": [] if pipeline.last is None else [sensor_status(s) for s in pipeline.last.frame.sensors],
     }
+
+
+def sensor_status(s: SensorSummary) -> dict:
+    """One sensor's health at the latest frame, for /api/status (docs/api.md)."""
+    return {"platform": s.platform, "state": s.state, "age_ms": _num(s.age_ms), "samples": s.samples,
+            "rate_hz": _num(s.rate_hz), "drops": s.drops, "duplicates": s.duplicates, "restarts": s.restarts,
+            "timeout_frames": s.timeout_frames, "checksum_flagged": s.checksum_flagged,
+            "status": [name for bit, name in STATUS_NAMES.items() if s.status & bit]}
+
+
+def _num(x: float) -> float | None:
+    return None if x != x else round(x, 4)
 
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "LiveRun", "live", "pipeline_status"]
