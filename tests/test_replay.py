@@ -276,7 +276,8 @@ def test_truncated_last_line_is_counted(capture, tmp_path):
     cut.write_text(text[: text.rindex("#") + 7])  # the last frame keeps 3 of its 8 data bytes
     with open_source(f"replay:{cut}", Robot.from_toml(robot_file), fast=True) as src:
         samples = list(src)
-        assert src.counters["bad_dlc"] == 2  # the recorded one and the cut one
+        # the recorded one; the cut line is not read as a frame with 3 bytes: the file is cut short
+        assert src.counters["bad_dlc"] == 1 and src.counters["decode_errors"] == 1
     assert len(samples) == SAMPLES * NODES - 1
 
 

@@ -36,10 +36,12 @@ def can_log_messages(path: Path, counting: CountingReader, counters: dict[str, i
 
     A candump .log line that python-can cannot parse is counted (decode_errors) and skipped;
     in the other formats python-can skips what it cannot parse, and an error from its reader
-    (a truncated or corrupt file) is counted and ends the replay.
+    (a truncated or corrupt file) is counted and ends the replay. A file cut short is counted
+    too (once): a text log whose last line has no line end (that line is not read: it would be a
+    frame cut in two), a .blf shorter than its header says or ending inside an object.
     """
     from can.io.asc import ASCReader
-    from can.io.blf import BLFReader
+    from can.io.blf import FILE_HEADER_SIZE, BLFReader
     from can.io.canutils import CanutilsLogReader
     from can.io.trc import TRCReader
 
@@ -48,20 +50,42 @@ def can_log_messages(path: Path, counting: CountingReader, counters: dict[str, i
     if suffix == ".blf":
         file: Any = buffered
     else:
-        file = io.TextIOWrapper(buffered, encoding="utf-8", errors="replace", newline=None)
+        file = _WholeLines(buffered, encoding="utf-8", errors="replace", newline=None)
     try:
         reader_class = {".log": CanutilsLogReader, ".asc": ASCReader, ".blf": BLFReader, ".trc": TRCReader}[suffix]
         while True:
             try:
-                yield from reader_class(file)
-                return
+                reader = reader_class(file)
+                yield from reader
             except Exception:  # noqa: BLE001 - python-can's readers raise whatever parsing hits
                 counters["decode_errors"] = counters.get("decode_errors", 0) + 1
                 if suffix != ".log" or file.closed:
                     return
-                # candump lines are independent: go on with the next line on the same file
+                continue  # candump lines are independent: go on with the next line on the same file
+            if suffix == ".blf":
+                declared = reader.file_size  # the writer sets it when it stops (else the header's size)
+                cut = (declared > FILE_HEADER_SIZE and path.stat().st_size < declared) or bool(getattr(reader, "_tail", b""))
+            else:
+                cut = file.cut
+            if cut:
+                counters["decode_errors"] = counters.get("decode_errors", 0) + 1
+            return
     finally:
         file.close()
+
+
+class _WholeLines(io.TextIOWrapper):
+    """A text file whose lines end at a line end: iteration stops before a last line without one
+    (a file cut short) and sets ``cut``."""
+
+    cut = False
+
+    def __next__(self) -> str:
+        line = super().__next__()
+        if not line.endswith("\n"):
+            self.cut = True
+            raise StopIteration
+        return line
 
 
 class _KeepOpen(io.RawIOBase):
