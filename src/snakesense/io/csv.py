@@ -100,14 +100,18 @@ class AnglesReader:
     ``columns`` (the columns used: t_s then the sensor columns in sensor order),
     ``rows_total_estimate`` (from the file size; for progress bars). Iterating yields
     AnglesChunk objects; any bad cell raises CsvError. Use as a context manager or close().
+    With ``allow_cut``, a last line without its line end that is not a whole row (a file cut
+    short: a copy cut off, a recording still being written) is left out and ``truncated`` is 1.
     """
 
-    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000):
+    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000, *, allow_cut: bool = False):
         if chunk_rows < 1:
             raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
         self.path = str(path)
         self.robot = robot
         self.chunk_rows = int(chunk_rows)
+        self.allow_cut = allow_cut
+        self.truncated = 0
         try:
             self._file: IO[str] = open(path, "r", encoding="utf-8-sig", errors="replace")
         except FileNotFoundError:
@@ -188,6 +192,9 @@ class AnglesReader:
         self._started = True
         while True:
             lines = list(itertools.islice(self._file, self.chunk_rows))
+            if lines and self.allow_cut and not lines[-1].endswith("\n") and not self._whole_row(lines[-1]):
+                lines.pop()  # the file ends inside this row
+                self.truncated = 1
             if not lines:
                 return
             first = self._next_line
@@ -219,6 +226,10 @@ class AnglesReader:
         if self.kind == "quaternion":
             self._check_norms(angles, line_numbers)
         return AnglesChunk(t_s, angles, line_numbers)
+
+    def _whole_row(self, line: str) -> bool:
+        parts = line.split(",")
+        return len(parts) == self._commas + 1 and not any(_cell_problem(parts[c]) for c in self._usecols)
 
     def _raise_first_problem(self, lines: list[str], first: int, line_numbers: np.ndarray | None = None,
                              numpy_message: str = "") -> None:
@@ -266,9 +277,9 @@ class AnglesReader:
         self.close()
 
 
-def read_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> AnglesReader:
+def read_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000, *, allow_cut: bool = False) -> AnglesReader:
     """Open an ANGLES.csv for ``robot``: an iterable of AnglesChunk (see AnglesReader)."""
-    return AnglesReader(path, robot, chunk_rows)
+    return AnglesReader(path, robot, chunk_rows, allow_cut=allow_cut)
 
 
 # ---- SHAPE.csv ----

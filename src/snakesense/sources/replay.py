@@ -37,7 +37,8 @@ class ReplaySource(Source):
     counters: CAN logs: those of CanDecoder plus decode_errors (unreadable lines, or a
     truncated or corrupt file); WT901 captures: the parsers' packets, bytes_skipped,
     checksum_errors, unknown_types, other_packets (types not used), platform_beyond_robot,
-    and the capture's truncated and bad_records.
+    and the capture's truncated and bad_records; angles CSV: truncated (the file is cut short:
+    the replay ends with its last whole row).
     """
 
     BATCH = 4096
@@ -65,7 +66,8 @@ class ReplaySource(Source):
         self._parsers: dict[int, Any] = {}
         self._reader: Any = None
         if suffix == ".csv":
-            self._reader = read_angles(path, robot)
+            self._reader = read_angles(path, robot, allow_cut=True)
+            self._counters.update(truncated=0)
             self._batches: Iterator[list[Sample]] = self._csv_batches()
         elif suffix == MCAP_SUFFIX:
             self._counters.update(platform_beyond_robot=0)
@@ -118,6 +120,7 @@ class ReplaySource(Source):
             for chunk in self._reader:
                 for t_s, angles in zip(chunk.t_s.tolist(), chunk.angles.tolist()):
                     yield [Sample(t_s, i, kind, tuple(a), None, 0) for i, a in enumerate(angles)]
+            self._counters["truncated"] = self._reader.truncated
 
     def _mcap_batches(self) -> Iterator[list[Sample]]:
         sensors = self.robot.sensor_count
