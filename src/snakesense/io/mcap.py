@@ -38,6 +38,14 @@ class McapError(ValueError):
     """An MCAP file snakesense cannot read (the message names the file)."""
 
 
+class McapTruncated(McapError):
+    """An MCAP file cut short (no footer: a copy cut off, a writer killed): raised after every
+    message of its complete chunks was given."""
+
+
+MAGIC = b"\x89MCAP0\r\n"  # an MCAP file begins and ends with it
+
+
 class _Row:
     """A Sample-like record of one sensor's angles in one frame (for encode_samples)."""
 
@@ -206,15 +214,36 @@ def _reader(f: IO[bytes], path: Path) -> Any:
 
 
 def _messages(path: str | Path, topics: list[str]) -> Iterator[tuple[Any, Any]]:
+    """The messages of ``topics``; a file without its end (cut short) is read as a stream up to the
+    cut, which raises McapTruncated."""
     path = Path(path)
     with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+        f.seek(-min(len(MAGIC), f.seek(0, 2)), 2)
+        whole = f.read(len(MAGIC)) == MAGIC
+        f.seek(0)
+        if head == MAGIC and not whole:
+            yield from _streamed_messages(f, path, topics)
+            return
         try:
             for _, channel, message in _reader(f, path).iter_messages(topics=topics, log_time_order=False):
                 yield channel, message
         except McapError:
             raise
-        except Exception as e:  # noqa: BLE001 - a truncated or corrupt file
+        except Exception as e:  # noqa: BLE001 - a corrupt file
             raise McapError(f"{path}: unreadable MCAP: {e}") from None
+
+
+def _streamed_messages(f: IO[bytes], path: Path, topics: list[str]) -> Iterator[tuple[Any, Any]]:
+    from mcap.reader import NonSeekingReader
+
+    why = "it has no footer"
+    try:
+        for _, channel, message in NonSeekingReader(f).iter_messages(topics=topics, log_time_order=False):
+            yield channel, message
+    except Exception as e:  # noqa: BLE001 - the record at the cut: EndOfFile, struct.error, ...
+        why = f"it ends inside a record ({type(e).__name__}{': ' if str(e) else ''}{e})"
+    raise McapTruncated(f"{path}: the file is cut short: {why}")
 
 
 def mcap_sample_batches(path: str | Path) -> Iterator[SampleBatch]:

@@ -15,7 +15,7 @@ from typing import Any, Iterator
 from .. import _core
 from ..io.canlog import CAN_LOG_SUFFIXES, CountingReader, can_log_messages
 from ..io.csv import read_angles
-from ..io.mcap import MCAP_SUFFIX, mcap_sample_batches
+from ..io.mcap import MCAP_SUFFIX, McapTruncated, mcap_sample_batches
 from ..io.wt901capture import MAGIC, WT901_SUFFIXES, _RECORD, open_capture
 from ..model import Robot
 from .base import PACKET_KINDS, Sample, Source, SourceError
@@ -37,8 +37,8 @@ class ReplaySource(Source):
     counters: CAN logs: those of CanDecoder plus decode_errors (unreadable lines, or a
     truncated or corrupt file); WT901 captures: the parsers' packets, bytes_skipped,
     checksum_errors, unknown_types, other_packets (types not used), platform_beyond_robot,
-    and the capture's truncated and bad_records; angles CSV: truncated (the file is cut short:
-    the replay ends with its last whole row).
+    and the capture's truncated and bad_records; angles CSV and MCAP: truncated (the file is cut
+    short: the replay ends with its last whole row, or chunk).
     """
 
     BATCH = 4096
@@ -70,7 +70,7 @@ class ReplaySource(Source):
             self._counters.update(truncated=0)
             self._batches: Iterator[list[Sample]] = self._csv_batches()
         elif suffix == MCAP_SUFFIX:
-            self._counters.update(platform_beyond_robot=0)
+            self._counters.update(platform_beyond_robot=0, truncated=0)
             self._batches = self._mcap_batches()
         elif suffix in WT901_SUFFIXES:
             self._capture = open_capture(path)
@@ -124,7 +124,15 @@ class ReplaySource(Source):
 
     def _mcap_batches(self) -> Iterator[list[Sample]]:
         sensors = self.robot.sensor_count
-        for batch in mcap_sample_batches(self.path):
+        batches = mcap_sample_batches(self.path)
+        while True:
+            try:
+                batch = next(batches)
+            except StopIteration:
+                return
+            except McapTruncated:  # a file cut short: what came before the cut is replayed
+                self._counters["truncated"] = 1
+                return
             out = [Sample(*r) for r in batch.records if r[1] < sensors]
             if len(out) != len(batch.records):
                 self._count("platform_beyond_robot", len(batch.records) - len(out))
