@@ -22,6 +22,10 @@ from .base import PACKET_KINDS, Sample, Source, SourceError
 from .can import CanDecoder
 
 REPLAY_SUFFIXES = CAN_LOG_SUFFIXES + WT901_SUFFIXES + (".csv", MCAP_SUFFIX)
+# A recording's clock that jumps further than this from one sample to the next is broken (a corrupt
+# record, random bytes): the replay goes on from the previous sample's time (counted: time_jumps).
+MAX_JUMP_FORWARD_S = 3600.0
+MAX_JUMP_BACKWARD_S = 1.0
 
 
 class ReplaySource(Source):
@@ -38,7 +42,10 @@ class ReplaySource(Source):
     truncated or corrupt file); WT901 captures: the parsers' packets, bytes_skipped,
     checksum_errors, unknown_types, other_packets (types not used), platform_beyond_robot,
     and the capture's truncated and bad_records; angles CSV and MCAP: truncated (the file is cut
-    short: the replay ends with its last whole row, or chunk).
+    short: the replay ends with its last whole row, or chunk). Any: time_jumps, samples whose time
+    is not finite, more than MAX_JUMP_FORWARD_S (an hour) after the previous sample's or more than
+    MAX_JUMP_BACKWARD_S (1 s) before it: from there on the recording's times are shifted to go on
+    from the previous sample's (else a replay would wait for, or a fast one tick through, the jump).
     """
 
     BATCH = 4096
@@ -61,6 +68,9 @@ class ReplaySource(Source):
         self._pending: collections.deque[Sample] = collections.deque()
         self._clock: tuple[float, float] | None = None  # (recording t_s, monotonic) at the start
         self._last_t_s = math.nan
+        # the recording's clock: (the file's time of the last sample on it, the shift added to the
+        # file's times since a jump, the file's time a sample jumped to), see _continuous
+        self._file_clock: tuple[float | None, float, float | None] = (None, 0.0, None)
         self._counting: CountingReader | None = None
         self._capture: Any = None
         self._parsers: dict[int, Any] = {}
@@ -166,8 +176,41 @@ class ReplaySource(Source):
             batch = next(self._batches, None)
             if batch is None:
                 return False
-            self._pending.extend(batch)
+            self._pending.extend(self._continuous(batch))
         return True
+
+    def _continuous(self, batch: list[Sample]) -> list[Sample]:
+        """The batch with the jumps of the recording's clock taken out (see time_jumps). A sample
+        whose time jumps is put at the time of the last sample before it (and so are those with the same
+        time: one record's); if the next time goes on from it, the clock did jump and the replay goes on
+        from there; if it goes on from before the jump, that was one bad time."""
+        ref, shift, jumped_to = self._file_clock
+        out: list[Sample] | None = None
+        for k, s in enumerate(batch):
+            raw = s.t_s
+            if ref is None:  # the first sample
+                if math.isfinite(raw):
+                    ref = raw
+                else:
+                    self._count("time_jumps")
+                t = raw + shift if ref is not None else 0.0
+            elif ref - MAX_JUMP_BACKWARD_S <= raw <= ref + MAX_JUMP_FORWARD_S:
+                ref, t, jumped_to = raw, raw + shift, None
+            elif raw == jumped_to:  # another sample of the record that jumped
+                t = ref + shift
+            elif jumped_to is not None and jumped_to - MAX_JUMP_BACKWARD_S <= raw <= jumped_to + MAX_JUMP_FORWARD_S:
+                shift = ref + shift - jumped_to  # the clock jumped: it goes on from the time before the jump
+                ref, t, jumped_to = raw, raw + shift, None
+            else:
+                self._count("time_jumps")
+                t = ref + shift
+                jumped_to = raw if math.isfinite(raw) else None
+            if t != raw and out is None:
+                out = batch[:k]
+            if out is not None:
+                out.append(s if t == raw else Sample(t, s.platform, s.kind, s.values, s.counter, s.status))
+        self._file_clock = (ref, shift, jumped_to)
+        return batch if out is None else out
 
     def now_s(self) -> float:
         if not self.realtime:
