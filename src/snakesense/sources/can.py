@@ -163,15 +163,25 @@ class CanSource(Source):
     Sample.t_s is when the frame arrived, on time.monotonic(): the interface's receive
     timestamp (socketcan's kernel time, ...) moved to the monotonic clock when it is a
     wall-clock time within the last ``TIMESTAMP_WINDOW_S``, else the time ``read`` took it.
+
+    A receive that fails (python-can's CanError: socketcan's "Network is down" while the
+    interface is down, an adapter's bus-off or overrun) is counted (``bus_errors``), its
+    message kept in ``bus_error``, and the read returns what it has (waiting out its timeout):
+    the run goes on, its sensors stale, and takes the frames again once the bus is back.
     """
 
     MAX_BATCH = 4096  # frames taken by one read, so that a flooded bus cannot hold it forever
     TIMESTAMP_WINDOW_S = 1.0
 
     def __init__(self, uri: str, robot: Robot, **bus_kwargs: Any):
+        import can
+
         super().__init__(uri)
         self.robot = robot
         self.decoder = CanDecoder(robot, self._counters)
+        self._counters["bus_errors"] = 0
+        self.bus_error = ""  # the last failed receive's message
+        self._can_error = can.CanError
         self.bus = open_can_bus(uri, **bus_kwargs)
 
     def read(self, timeout_s: float) -> list[Sample]:
@@ -180,6 +190,17 @@ class CanSource(Source):
             return out
         timeout_s = max(0.0, timeout_s)
         deadline = time.monotonic() + timeout_s
+        try:
+            self._read(timeout_s, deadline, out)
+        except self._can_error as e:
+            self._counters["bus_errors"] += 1
+            self.bus_error = str(e) or type(e).__name__
+            rest = deadline - time.monotonic()
+            if rest > 0:  # a bus that fails at once is not read again at once
+                time.sleep(rest)
+        return out
+
+    def _read(self, timeout_s: float, deadline: float, out: list[Sample]) -> None:
         decode = self.decoder.decode_message
         recv = self.bus.recv
         msg = recv(timeout=timeout_s)
@@ -195,7 +216,6 @@ class CanSource(Source):
             if taken >= self.MAX_BATCH or (taken & 63 == 0 and time.monotonic() >= deadline):
                 break
             msg = recv(timeout=0.0)
-        return out
 
     def _close(self) -> None:
         self.bus.shutdown()
