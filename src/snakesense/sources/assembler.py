@@ -19,8 +19,8 @@ A node that reboots starts its counter again at 0 (firmware/node/README.md): a c
 comes back as 0 with a gap the time since the sensor's previous sample cannot explain (at its
 mean sample interval) is a restart, counted in ``restarts``, not a gap of lost samples; so is
 a timeout frame with the counter 255 (a node that has had no sample since it started) after
-real samples. A restart after a silence of more than about 2.5 s at 100 Hz cannot be told
-from lost samples (the counter wraps) and is counted as drops.
+real samples. After a silence of more than 1260 sample periods (12.6 s at 100 Hz) the time
+no longer tells the wrapped counter's gap apart: a restart then counts as drops.
 """
 
 from __future__ import annotations
@@ -149,6 +149,7 @@ class FrameAssembler:
                 if kind == "euler" and sample.counter == 0xFF and self._last_counter[p] not in (None, 0xFF):
                     self.restarts[p] += 1  # "no sample since I started": the node rebooted
                     self._last_counter[p] = 0xFF  # its first sample, 0, follows without a gap
+                    self._t_counter[p] = math.nan  # and says nothing of the interval
                 return
         if kind == "euler" or kind == "quaternion":
             v = sample.values
@@ -163,7 +164,9 @@ class FrameAssembler:
                         if gap == 0:
                             dt = sample.t_s - self._t_counter[p]
                             mean = self._interval_s[p]
-                            self._interval_s[p] = dt if mean != mean else mean + _INTERVAL_WEIGHT * (dt - mean)
+                            if dt == dt:  # a silence in between (timeout frames) counts as 4 intervals at most
+                                self._interval_s[p] = dt if not mean > 0 else \
+                                    mean + _INTERVAL_WEIGHT * (min(dt, 4.0 * mean) - mean)
                         elif gap == 0xFF:
                             self.duplicates[p] += 1
                         elif counter == 0 and self._restarted(p, gap, sample.t_s):
