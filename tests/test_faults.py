@@ -438,6 +438,57 @@ def test_a_bus_that_fails_to_receive_for_a_while_is_counted_and_read_again(tmp_p
     assert any(s["source_counters"]["bus_errors"] > 0 for s in inside_api)
     assert all(x["state"] == "ok" for x in after_api[-1]["sensors"])
 
+
+# ---- the counter of a sensor through faults, in simulated time (the assembler alone) ----
+
+def counter_samples(script: list[tuple]) -> list:
+    """Euler samples of platform 0 from a script of (what, seconds): "send" at 100 Hz with the counter
+    going on, "lose" (the counter goes on, nothing arrives), "silent" (timeout frames every 100 ms with
+    the last counter), "off" (nothing), "reboot" (the counter begins again; timeout frames say 255)."""
+    from snakesense.sources import Sample
+
+    out, t, counter, last = [], 10.0, 0, 255
+    for what, seconds in script:
+        steps = round(seconds * RATE_HZ)
+        if what == "reboot":
+            counter, last = 0, 255
+            continue
+        for k in range(steps):
+            t += 1 / RATE_HZ
+            if what == "send":
+                out.append(Sample(t, 0, "euler", (1.0, 2.0, 3.0), counter, 0))
+                last, counter = counter, (counter + 1) & 0xFF
+            elif what == "lose":
+                counter = (counter + 1) & 0xFF
+            elif what == "silent" and k % 10 == 9:
+                out.append(Sample(t, 0, "euler", (0.0, 0.0, 0.0), last, STATUS_SENSOR_TIMEOUT))
+    return out
+
+
+@pytest.mark.parametrize("script, drops, restarts", [
+    ([("send", 3.0)], 0, 0),                                                     # wraps 255 -> 0: no gap
+    ([("send", 1.0), ("lose", 0.3), ("send", 1.0)], 30, 0),
+    ([("send", 1.0), ("off", 0.3), ("reboot", 0), ("send", 1.0)], 0, 1),
+    ([("send", 1.0), ("off", 0.3), ("reboot", 0), ("silent", 0.5), ("send", 1.0)], 0, 1),  # timeout frames: 255
+    # a silence with timeout frames does not skew the sensor's interval: 100 samples lost from counter 156
+    # (the counter comes back as 0) after it are lost samples, not a restart
+    ([("send", 1.0), ("silent", 2.0), ("send", 0.56), ("lose", 1.0), ("send", 0.5)], 100, 0),
+    ([("send", 1.0), ("silent", 2.0), ("send", 0.2), ("off", 0.3), ("reboot", 0), ("send", 0.5)], 0, 1),
+    ([("send", 1.0), ("off", 5.0), ("reboot", 0), ("send", 0.5)], 0, 1),
+    # after 1260 periods (12.6 s) the time says too little of the wrapped counter: the gap it shows is drops
+    ([("send", 1.0), ("off", 13.0), ("reboot", 0), ("send", 0.5)], 156, 0),
+], ids=["wrap", "lost", "reboot", "reboot-silent", "lost-after-silence", "reboot-after-silence", "reboot-5s",
+        "reboot-13s"])
+def test_the_counter_tells_lost_samples_from_a_reboot(script, drops, restarts):
+    from snakesense.sources import FrameAssembler
+
+    assembler = FrameAssembler(ROBOT, RATE_HZ, MAX_AGE_MS)
+    samples = counter_samples(script)
+    assembler.add_many(samples)
+    s = assembler.frame(samples[-1].t_s).sensors[0]
+    assert (s.drops, s.restarts, s.duplicates) == (drops, restarts, 0)
+    assert s.timeout_frames == sum(x.status == STATUS_SENSOR_TIMEOUT for x in samples)
+
 # ---- a serial sensor unplugged and plugged back ----
 
 def test_a_serial_sensor_unplugged_and_plugged_back_is_reconnected(tmp_path):
