@@ -127,6 +127,10 @@ def pipeline_status(pipeline: Pipeline, source: Source) -> dict:
         "falling_behind": s.falling_behind(),
         "recording": None if recorder is None else {"dir": str(recorder.directory.resolve()), "rows": recorder.rows},
         "sensors": [] if pipeline.last is None else [sensor_status(s) for s in pipeline.last.frame.sensors],
+        "ports": None if not hasattr(source, "port_status") else [
+            {"port": p.port, "platform": p.platform, "connected": p.connected, "disconnects": p.disconnects,
+             "reconnects": p.reconnects, "last_error": p.last_error or None} for p in source.port_status()],
+        "bus_error": getattr(source, "bus_error", "") or None,
     }
 
 

@@ -166,8 +166,9 @@ class CanSource(Source):
 
     A receive that fails (python-can's CanError: socketcan's "Network is down" while the
     interface is down, an adapter's bus-off or overrun) is counted (``bus_errors``), its
-    message kept in ``bus_error``, and the read returns what it has (waiting out its timeout):
-    the run goes on, its sensors stale, and takes the frames again once the bus is back.
+    message kept in ``bus_error`` until a receive works again, and the read returns what it has
+    (waiting out its timeout): the run goes on, its sensors stale, and takes the frames again
+    once the bus is back.
     """
 
     MAX_BATCH = 4096  # frames taken by one read, so that a flooded bus cannot hold it forever
@@ -180,7 +181,7 @@ class CanSource(Source):
         self.robot = robot
         self.decoder = CanDecoder(robot, self._counters)
         self._counters["bus_errors"] = 0
-        self.bus_error = ""  # the last failed receive's message
+        self.bus_error = ""  # the message of the receive that failed, while the bus fails
         self._can_error = can.CanError
         self.bus = open_can_bus(uri, **bus_kwargs)
 
@@ -192,6 +193,8 @@ class CanSource(Source):
         deadline = time.monotonic() + timeout_s
         try:
             self._read(timeout_s, deadline, out)
+            if self.bus_error:
+                self.bus_error = ""
         except self._can_error as e:
             self._counters["bus_errors"] += 1
             self.bus_error = str(e) or type(e).__name__
