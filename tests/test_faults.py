@@ -439,9 +439,9 @@ def test_a_bus_that_fails_to_receive_for_a_while_is_counted_and_read_again(tmp_p
     after = [s for t, s in zip(rel, status) if t > window[1] + EDGE_S]
     assert inside and set(inside) == {"degraded:P0+P1+P2"} and recovered(after, "ok")
     assert failing.failures > 0 and run.final_status["source_counters"]["bus_errors"] == failing.failures
-    assert "Network is down" in source.bus_error
     inside_api, after_api = status_over(run, window)
-    assert any(s["source_counters"]["bus_errors"] > 0 for s in inside_api)
+    assert inside_api and all("Network is down" in s["bus_error"] for s in inside_api)
+    assert after_api and all(s["bus_error"] is None for s in after_api) and run.final_status["ports"] is None
     assert recovered([[x["state"] for x in s["sensors"]] for s in after_api], ["ok"] * 3)
 
 
@@ -525,6 +525,10 @@ def test_a_serial_sensor_unplugged_and_plugged_back_is_reconnected(tmp_path):
     check_flags(run, 1, window)
     inside, after = status_over(run, window)
     assert inside and all(s["source_counters"]["ports_disconnected"] == 1 for s in inside)
+    assert all(not s["ports"][1]["connected"] and s["ports"][1]["last_error"] and s["ports"][0]["connected"]
+               for s in inside)
+    assert [p["connected"] for p in run.final_status["ports"]] == [True, True]
+    assert run.final_status["ports"][1]["reconnects"] == 1 and run.final_status["bus_error"] is None
     counters = run.final_status["source_counters"]
     assert counters["ports_disconnected"] == 0 and counters["disconnects"] == 1 and counters["reconnects"] == 1
     assert recovered([s["sensors"][1]["state"] for s in after], "ok")
