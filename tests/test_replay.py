@@ -468,7 +468,8 @@ def test_sensors_table_from_a_live_bus(capture, tmp_path, capsys):
     assert sorted(rows) == list(range(NODES))
     assert rows[10][3] == "missing" and rows[10][4:7] == ["-", "-", "0"]
     assert all(rows[p][3] == "ok" for p in range(10))
-    assert int(rows[4][-3]) > 0 and all(int(rows[p][-3]) == 0 for p in range(10) if p != 4)  # drops
+    assert int(rows[4][-4]) > 0 and all(int(rows[p][-4]) == 0 for p in range(10) if p != 4)  # drops
+    assert all(int(rows[p][-3]) == 0 for p in range(NODES))  # restarts
     assert int(rows[2][-2]) > 0 and rows[2][-1] == "checksum" and rows[0][-1] == "-"
     assert last[-1].startswith("source: ")
     assert out.count("snakesense sensors:") >= 2  # refreshed, about twice a second

@@ -18,7 +18,7 @@ def register(sub: Any) -> None:
     fmt = argparse.RawDescriptionHelpFormatter
     p = sub.add_parser("sensors", formatter_class=fmt, help="live table of the sensors of a source",
                        description="Show every sensor's state (ok, stale, missing), orientation rate, age of "
-                                   "its latest orientation, samples, counter drops, checksum errors and "
+                                   "its latest orientation, samples, counter drops, node restarts, checksum errors and "
                                    "status flags, about twice a second (redrawn on a terminal, plain lines "
                                    "otherwise), until Ctrl-C, --seconds or the end of a replay. Without "
                                    "--robot, sensor i is CAN node i and only sensors heard are shown.\n\n"
@@ -57,7 +57,7 @@ def sensors_table(frame: Frame, robot: Robot, source: Source, elapsed_s: float, 
     checksum_errors = {p.platform: p.checksum_errors for p in ports}
     labels = {p.platform: p.port for p in ports}
     header = f"{'P':>3} {'sensor':<16} {'state':<8} {'rate Hz':>8} {'age ms':>8} {'samples':>9} {'drops':>7} " \
-             f"{'chk err':>7}  status"
+             f"{'restart':>7} {'chk err':>7}  status"
     lines = [f"snakesense sensors: {source.uri}  t {elapsed_s:.1f} s  frame {frame.seq}"
              f"{'  DEGRADED' if frame.degraded else ''}", header]
     for s in frame.sensors:
@@ -67,7 +67,7 @@ def sensors_table(frame: Frame, robot: Robot, source: Source, elapsed_s: float, 
         label = labels.get(s.platform) or sensor_label(robot.sensors[s.platform])
         lines.append(f"{s.platform:>3} {label:<16} {s.state:<8} "
                      f"{_number(s.rate_hz, '.1f'):>8} {_number(s.age_ms, '.1f'):>8} {s.samples:>9} {s.drops:>7} "
-                     f"{chk:>7}  {_flags(s.status)}")
+                     f"{s.restarts:>7} {chk:>7}  {_flags(s.status)}")
     if only_heard and all(s.state == "missing" for s in frame.sensors):
         lines.append("    (no sensor heard yet)")
     counters = ", ".join(f"{k} {v}" for k, v in source.counters.items() if v)
