@@ -375,6 +375,10 @@ def test_a_node_that_reboots_is_a_restart_not_a_huge_gap(tmp_path, silent_after_
     assert last.timeout_frames == (3 if silent_after_boot else 0)
     api = run.final_status["sensors"][1]
     assert api["restarts"] == 1 and api["drops"] == 0
+    from snakesense.cli.sensors import sensors_table  # snakesense sensors shows it too: drops, restart
+
+    rows = [line.split() for line in sensors_table(run.frames[-1], ROBOT, run.source, 0.0)[2:5]]
+    assert [row[-4:-2] for row in rows] == [["0", "0"], ["0", "1"], ["0", "0"]]
     assert all(s.restarts == 0 and s.drops == 0 for p, s in enumerate(run.frames[-1].sensors) if p != 1)
 
 
