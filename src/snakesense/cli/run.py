@@ -192,7 +192,21 @@ def _summary(out: TextIO, title: str, pipeline: Pipeline, recording: Any) -> Non
         text += f"; recorded {recording.rows} rows to {recording.directory}"
         if recording.skipped_missing:
             text += f" ({recording.skipped_missing} frames before every sensor was heard not recorded)"
+    text += _faults(pipeline)
     print(text, file=out, flush=True)
+
+
+_TOTALS = ("frames", "samples", "packets", "bytes_read")  # source counters that are no fault
+
+
+def _faults(pipeline: Pipeline) -> str:
+    """What went wrong in the run, if anything: the source's counters of faults that are not 0
+    (can.md#faults-and-health) and the sensors' counter drops and node restarts."""
+    parts = [f"{k} {v}" for k, v in pipeline.source.counters.items() if v and k not in _TOTALS]
+    last = pipeline.last
+    for s in last.frame.sensors if last is not None else ():
+        parts += [f"P{s.platform} {name} {n}" for name, n in (("drops", s.drops), ("restarts", s.restarts)) if n]
+    return "; faults: " + ", ".join(parts) if parts else ""
 
 
 
