@@ -723,3 +723,24 @@ def test_a_recording_whose_clock_jumps_goes_on_from_before_the_jump(tmp_path):
     assert run.stats.ended == "source ended" and run.final_status["source_counters"]["time_jumps"] == 1
     t_rec, status = check_complete(run)
     assert 150 <= len(t_rec) <= 205 and status.count("ok") >= 0.9 * len(status)
+
+
+@pytest.mark.parametrize("cut", [True, False], ids=["cut", "whole"])
+def test_snakesense_run_on_a_cut_replay_exits_0_and_its_summary_names_the_fault(tmp_path, capsys, cut):
+    from snakesense.cli import main
+
+    robot_file = tmp_path / "robot.toml"
+    robot_file.write_text('name = "faults"\nmodules = 2\nd1_mm = 25.0\nd2_mm = 30.0\n')
+    whole = tmp_path / "whole.csv"
+    write_recording(whole)
+    data = whole.read_bytes()
+    path = tmp_path / "replay.csv"
+    path.write_bytes(data[:cut_inside_a_record(data, ".csv")] if cut else data)
+    rc = main(["run", str(robot_file), "--source", f"replay:{path}", "--record", str(tmp_path / "rec"), "--no-server",
+               "--fast"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    summary = err.strip().splitlines()[-1]  # the banner and the summary go to stderr
+    assert summary.endswith("; faults: truncated 1") if cut else "faults:" not in summary
+    rows = len(read_recording(tmp_path / "rec", Robot.from_toml(robot_file))[0])
+    assert f"recorded {rows} rows" in summary and (rows < REPLAY_ROWS if cut else rows == REPLAY_ROWS)
