@@ -196,7 +196,10 @@ def _summary(out: TextIO, title: str, pipeline: Pipeline, recording: Any) -> Non
     print(text, file=out, flush=True)
 
 
-_TOTALS = ("frames", "samples", "packets", "bytes_read")  # source counters that are no fault
+# source counters of normal traffic (all else counts a fault): CAN frames, samples, WT901 packets, bytes,
+# packets of types not used (time, magnetic field), Zenoh batches and publishers seen
+_TOTALS = ("frames", "samples", "packets", "bytes_read", "other_packets", "witmotion_other", "batches",
+           "publisher_seen")
 
 
 def _faults(pipeline: Pipeline) -> str:
