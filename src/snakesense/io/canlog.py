@@ -64,7 +64,8 @@ def can_log_messages(path: Path, counting: CountingReader, counters: dict[str, i
                 continue  # candump lines are independent: go on with the next line on the same file
             if suffix == ".blf":
                 declared = reader.file_size  # the writer sets it when it stops (else the header's size)
-                cut = (declared > FILE_HEADER_SIZE and path.stat().st_size < declared) or bool(getattr(reader, "_tail", b""))
+                shorter = FILE_HEADER_SIZE < declared and path.stat().st_size < declared
+                cut = shorter or bool(getattr(reader, "_tail", b""))  # _tail: the bytes of an object cut off
             else:
                 cut = file.cut
             if cut:
