@@ -113,8 +113,8 @@ class Run:
     t0: float = math.nan   # the fault plan's time 0 (monotonic)
 
 
-def run_live(tmp_path: Path, source, seconds: float, robot: Robot = ROBOT, on_started: Callable | None = None,
-             fast: bool = False, serve: bool = True, stop_when_ended: bool = True) -> Run:
+def run_live(tmp_path: Path, source, seconds: float | None, robot: Robot = ROBOT,
+             on_started: Callable | None = None, fast: bool = False) -> Run:
     """live() on ``source`` with --record and the server, polled; stops ``seconds`` after the run has
     started (on_started), or when a replay ends; never runs longer than GUARD_S."""
     collect, poller = Collect(), Poller()
@@ -126,8 +126,7 @@ def run_live(tmp_path: Path, source, seconds: float, robot: Robot = ROBOT, on_st
     t0 = [math.nan]
 
     def started(pipeline, server):
-        if server is not None:
-            poller.start(server.base_url)
+        poller.start(server.base_url)
         t0[0] = time.monotonic()
         if seconds is not None:
             timer = threading.Timer(seconds, stop.set)
@@ -138,13 +137,11 @@ def run_live(tmp_path: Path, source, seconds: float, robot: Robot = ROBOT, on_st
 
     def ended(pipeline, server):
         final.update(poller.get("api/status"))
-        if stop_when_ended:
-            stop.set()
+        stop.set()
 
     try:
-        run = live(robot, source, rate_hz=RATE_HZ, max_age_ms=MAX_AGE_MS, record=str(directory), serve=serve,
-                   port=0, fast=fast, stop=stop, outputs=[collect], on_started=started,
-                   on_source_ended=ended)
+        run = live(robot, source, rate_hz=RATE_HZ, max_age_ms=MAX_AGE_MS, record=str(directory), port=0, fast=fast,
+                   stop=stop, outputs=[collect], on_started=started, on_source_ended=ended)
     finally:
         guard.cancel()
         poller.stop()
