@@ -231,13 +231,14 @@ class NodePlan:
     """What the nodes do when (seconds from the start): ``silent`` (the node's WT901 is silent: the node
     sends its timeout frame every 100 ms, docs/can.md), ``off`` (the node sends nothing), ``reboot_at``
     (the node restarts: its counter begins again at 0), ``burst`` (a callable returning extra
-    messages, called once at ``burst_at``)."""
+    messages, called once at ``burst_at``); ``counter0``: the nodes' first counter."""
 
     silent: dict[int, tuple[float, float]] = field(default_factory=dict)
     off: dict[int, tuple[float, float]] = field(default_factory=dict)
     reboot_at: dict[int, float] = field(default_factory=dict)
     burst_at: float = math.inf
     burst: Callable[[], list] | None = None
+    counter0: int = 0
 
 
 class CanNodes:
@@ -247,7 +248,7 @@ class CanNodes:
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.plan = plan
         self.nodes = nodes
-        self.counter = [0] * nodes        # the next sample's counter
+        self.counter = [plan.counter0] * nodes  # the next sample's counter
         self.last_counter = [255] * nodes  # of the last real sample (255: none yet, as the firmware)
         self.sent_samples = [0] * nodes
         self.burst_sent = 0
@@ -351,8 +352,8 @@ def test_a_node_off_for_1_s_counts_its_lost_samples_as_drops(tmp_path):
     """The other side of the reboot check: a node that was off (nothing sent, its counter going on)
     lost samples, and its counter gap says how many, also when the counter comes back as 0 (the
     node is off from counter 156 for 100 samples), which is not a restart."""
-    window = (1.56, 2.56)
-    run, nodes = can_run(tmp_path, NodePlan(off={1: window}), seconds=3.1)
+    window = (0.56, 1.56)
+    run, nodes = can_run(tmp_path, NodePlan(off={1: window}, counter0=100), seconds=2.1)
     check_flags(run, 1, window)
     last = run.frames[-1].sensors[1]
     assert last.drops == 100 and last.restarts == 0
@@ -669,7 +670,7 @@ def test_random_bytes_without_the_magic_are_refused_before_anything_is_written(t
 
 
 def test_garbage_times_in_a_capture_neither_hang_a_replay_nor_make_hours_of_frames(tmp_path):
-    """A capture of 3 s whose every 30th record has a random time (random float64 bits: 1e-200,
+    """A capture of 1.5 s whose every 15th record has a random time (random float64 bits: 1e-200,
     -6e13, 2e274, ...): the replay puts those at the time before them and goes on."""
     from snakesense.io.wt901capture import MAGIC
     from wt901sim import encode
@@ -677,9 +678,9 @@ def test_garbage_times_in_a_capture_neither_hang_a_replay_nor_make_hours_of_fram
     robot = Robot(modules=1)
     rng = np.random.default_rng(3)
     body, t = bytearray(MAGIC), 100.0
-    for k in range(300):
+    for k in range(150):
         packet = encode(0x53, [10 * k, -10 * k, 0, 0])
-        bad = k % 30 == 15
+        bad = k % 15 == 7
         t_s = struct.unpack("<d", rng.bytes(8))[0] if bad else t
         t += 0 if bad else 0.01
         for p in range(2):  # a record per sensor, with the same time
@@ -690,14 +691,14 @@ def test_garbage_times_in_a_capture_neither_hang_a_replay_nor_make_hours_of_fram
         run = run_live(tmp_path / ("fast" if fast else "realtime"), f"replay:{path}", None, robot=robot, fast=fast)
         assert run.stats.ended == "source ended"
         counters = run.final_status["source_counters"]
-        assert counters["time_jumps"] == 10 - counters["bad_records"] // 2 and counters["packets"] == 600
+        assert counters["time_jumps"] == 10 - counters["bad_records"] // 2 and counters["packets"] == 300
         t_s, status = check_complete(run)
         # 2.9 s of frames on the file's clock (fast) or the wall clock (real time), not the jumps' hours
         if fast:
-            assert len(run.frames) <= 300 and 100.0 <= t_s.min() and t_s.max() <= 103.0
+            assert len(run.frames) <= 150 and 100.0 <= t_s.min() and t_s.max() <= 101.5
         else:
-            assert len(run.frames) <= 340
-        assert sum(s.samples for s in run.frames[-1].sensors) == 600 - counters["bad_records"]
+            assert len(run.frames) <= 190
+        assert sum(s.samples for s in run.frames[-1].sensors) == 300 - counters["bad_records"]
 
 
 def test_a_recording_whose_clock_jumps_goes_on_from_before_the_jump(tmp_path):
