@@ -25,7 +25,11 @@ if(SKBUILD)
   find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
   find_package(nanobind CONFIG REQUIRED)
   find_package(Threads REQUIRED)
-  nanobind_add_module(_core NB_STATIC LTO src/snakesense/_core.cpp src/snakesense/_sensors.cpp)
+  nanobind_add_module(_core NB_STATIC LTO src/snakesense/_core.cpp src/snakesense/_sensors.cpp
+                    src/snakesense/_csv.cpp)
+  # nanobind builds bindings with -Os; the CSV parser and formatter are loops over every cell of a
+  # file (-Os made the formatter's digit loop a hardware division per pair of digits)
+  set_source_files_properties(src/snakesense/_csv.cpp PROPERTIES COMPILE_OPTIONS "-O3")
   target_link_libraries(_core PRIVATE snakesense_core Threads::Threads)
   install(TARGETS _core LIBRARY DESTINATION snakesense)
 endif()

@@ -446,44 +446,10 @@ struct ChainEstimator {
     }
 };
 
-// CSV text of a (rows, cols) float64 table, each value fixed with `decimals` decimals and
-// correctly rounded (std::to_chars), "-0.000000" written as "0.000000"; with trim_first the
-// first column drops trailing zero decimals, keeping one.
-nb::bytes format_rows(nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu> table, int decimals,
-                      bool trim_first) {
-    const size_t rows = table.shape(0), cols = table.shape(1);
-    const double *v = table.data();
-    if (decimals < 0 || decimals > 17) throw nb::value_error("decimals must be 0..17");
-    std::string text;
-    {
-        nb::gil_scoped_release release;
-        text.reserve(rows * cols * 12);
-        char cell[400];
-        for (size_t r = 0; r < rows; ++r) {
-            for (size_t c = 0; c < cols; ++c) {
-                auto res = std::to_chars(cell, cell + sizeof cell, v[r * cols + c], std::chars_format::fixed, decimals);
-                char *first = cell, *last = res.ptr;
-                if (res.ec != std::errc()) {  // cannot happen for finite values of sane size
-                    last = cell + std::snprintf(cell, sizeof cell, "%.*f", decimals, v[r * cols + c]);
-                }
-                if (*first == '-' && std::all_of(first + 1, last, [](char ch) { return ch == '0' || ch == '.'; }))
-                    ++first;  // no negative zero
-                if (c == 0 && trim_first && decimals > 1) {
-                    char *dot = std::find(first, last, '.');
-                    if (dot != last)
-                        while (last > dot + 2 && last[-1] == '0') --last;
-                }
-                text.append(first, last);
-                text.push_back(c + 1 == cols ? '\n' : ',');
-            }
-        }
-    }
-    return nb::bytes(text.data(), text.size());
-}
-
 }  // namespace
 
 void bind_sensors(nb::module_ &m);
+void bind_csv(nb::module_ &m);
 
 NB_MODULE(_core, m) {
     m.doc() = "snakesense C core (private; use snakesense.Robot)";
@@ -564,7 +530,6 @@ NB_MODULE(_core, m) {
                  return c.residuals(InArray(platforms), InArray(p0), InArray(joints));
              }, nb::arg("world_from_platform"), nb::arg("world_from_p0"), nb::arg("joint_deg"));
 
-    m.def("format_rows", &format_rows, nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"));
     m.def("matrix_from_euler_deg", [](std::array<double, 3> rpy) {
         std::array<double, 9> r{};
         ss_matrix_from_euler_deg(rpy.data(), r.data());
@@ -576,4 +541,5 @@ NB_MODULE(_core, m) {
         return rpy;
     });
     bind_sensors(m);
+    bind_csv(m);
 }

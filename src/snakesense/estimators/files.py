@@ -12,7 +12,7 @@ from typing import IO, Any, Callable
 
 import numpy as np
 
-from ..io.atomic import atomic_output
+from ..io.atomic import WriteBehind, atomic_output
 from ..io.csv import CsvError, ShapeWriter, read_angles
 from ..io.mcap import MCAP_SUFFIX
 from ..io.parquet import PARQUET_SUFFIX
@@ -53,8 +53,14 @@ class ShapeStats:
         g = shape.g_xyz_mm
         self.g_min_mm = np.minimum(self.g_min_mm, g.min(axis=0))
         self.g_max_mm = np.maximum(self.g_max_mm, g.max(axis=0))
-        self.max_abs_joint_deg = np.maximum(self.max_abs_joint_deg, np.abs(shape.joint_deg).max(axis=(0, 1)))
-        k, j = np.unravel_index(np.argmax(np.abs(shape.twist_deg)), shape.twist_deg.shape)
+        joint = shape.joint_deg  # max |x| as max(max x, -min x): no temporary array
+        self.max_abs_joint_deg = np.maximum(self.max_abs_joint_deg,
+                                            np.maximum(joint.max(axis=(0, 1)), -joint.min(axis=(0, 1))))
+        twist = shape.twist_deg.reshape(-1)
+        hi, lo = int(np.argmax(twist)), int(np.argmin(twist))
+        up, down = twist[hi], -twist[lo]
+        flat = hi if up > down else lo if down > up else min(hi, lo)  # the first largest |twist|
+        k, j = divmod(flat, shape.twist_deg.shape[1])
         if abs(shape.twist_deg[k, j]) > abs(self.max_twist_deg) or self.max_twist_joint == 0:
             self.max_twist_deg = float(shape.twist_deg[k, j])
             self.max_twist_joint = int(j) + 1
@@ -82,7 +88,8 @@ def open_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> Any:
 class _ShapeOutput:
     """The shape output by suffix: write(t_s, shape, angles) per chunk, close() before the rename."""
 
-    def __init__(self, path: str | Path, out: IO[bytes], robot: Robot, kind: str, chain: bool = False):
+    def __init__(self, path: str | Path, out: IO[bytes], robot: Robot, kind: str, chain: bool = False,
+                 threads: int = 1):
         suffix = Path(path).suffix.lower()
         self.kind = kind
         if suffix == PARQUET_SUFFIX:
@@ -94,7 +101,7 @@ class _ShapeOutput:
 
             self.writer = McapLog(robot, out)
         else:
-            self.writer = ShapeWriter(out, robot, chain=chain)
+            self.writer = ShapeWriter(out, robot, chain=chain, threads=threads)
 
     def write(self, t_s: np.ndarray, shape: Shape, angles: np.ndarray, health: Any = None) -> None:
         if hasattr(self.writer, "write_table"):  # MCAP: the angles as samples, the shape as frames and /tf
@@ -108,11 +115,11 @@ class _ShapeOutput:
 
 
 def shape_writer(path: str | Path, out: IO[bytes], robot: Robot, kind: str = "euler",
-                 chain: bool = False) -> _ShapeOutput:
+                 chain: bool = False, threads: int = 1) -> _ShapeOutput:
     """The writer of SHAPE rows for ``path``'s suffix (.csv, .parquet, .mcap) into the open file ``out``
     (``chain``: with the chain estimator's health: the columns of SHAPE.csv in CSV and Parquet, the
     frame document's fields in MCAP)."""
-    return _ShapeOutput(path, out, robot, kind, chain)
+    return _ShapeOutput(path, out, robot, kind, chain, threads)
 
 
 def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
@@ -130,21 +137,27 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     est = make_estimator(estimator, robot, **(options or {}))
     stats = ShapeStats(estimator=est.name)
     start = time.perf_counter()
-    with open_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out:
+    # Three things at once: a thread parses the next chunk (ahead), this one computes and formats
+    # (the C core and the formatter on `threads`), a thread writes the text before (write-behind).
+    with open_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out, \
+            _Ahead(reader) as chunks, WriteBehind(out) as behind:
         report("rows", 0, reader.rows_total_estimate)
-        writer = shape_writer(output_path, out, robot, reader.kind, chain=est.health is not None)
-        chunks = iter(reader)
+        writer = shape_writer(output_path, behind if _csv_output(output_path) else out, robot, reader.kind,
+                              chain=est.health is not None, threads=threads)
+        buffer: Shape | None = None  # reused from chunk to chunk (the writers are done with it on return)
         while True:
             t0 = time.perf_counter()
-            chunk = next(chunks, None)
+            chunk = chunks.next()
             t1 = time.perf_counter()
             stats.read_s += t1 - t0
             if chunk is None:
                 break
+            reuse = buffer if buffer is not None and buffer.frames == len(chunk) else None
             try:
-                shape, health = est.estimate_batch(chunk.angles, reader.kind, threads=threads)
+                shape, health = est.estimate_batch(chunk.angles, reader.kind, threads=threads, out=reuse)
             except ValueError as e:  # the reader checks cells; anything left is named by row here
                 raise CsvError(f"{angles_path}:{chunk.line[0]}-{chunk.line[-1]}: {e}") from None
+            buffer = shape
             stats.add(chunk.t_s, shape)
             if health is not None:
                 stats.add_health(health)
@@ -155,6 +168,71 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
             report("rows", stats.rows, reader.rows_total_estimate)
         t0 = time.perf_counter()
         writer.close()
-    stats.write_s += time.perf_counter() - t0  # flush, fsync and rename
+    stats.write_s += time.perf_counter() - t0  # the write-behind's rest, flush, fsync and rename
     stats.seconds = time.perf_counter() - start
     return stats
+
+
+def _csv_output(path: str | Path) -> bool:
+    return Path(path).suffix.lower() not in (PARQUET_SUFFIX, MCAP_SUFFIX)
+
+
+class _Ahead:
+    """The items of an iterable, made one ahead by a thread of their own (the CSV parser releases the
+    GIL, so that the next chunk is parsed while the last is computed). ``next()`` gives the next item or
+    None at the end, and re-raises the thread's error. ``close()`` (or leaving the with) stops it."""
+
+    def __init__(self, iterable: Any):
+        import queue
+        import threading
+
+        self._items = iter(iterable)
+        self._queue: Any = queue.Queue(1)
+        self._stop = threading.Event()
+        self._done = False
+        self._thread = threading.Thread(target=self._run, name="snakesense-read-ahead", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import queue
+
+        try:
+            for item in self._items:
+                while not self._stop.is_set():
+                    try:
+                        self._queue.put((item, None), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+            result: tuple = (None, None)
+        except BaseException as e:  # noqa: BLE001 - re-raised in next()
+            result = (None, e)
+        while not self._stop.is_set():
+            try:
+                self._queue.put(result, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def next(self) -> Any:
+        if self._done:
+            return None
+        item, error = self._queue.get()
+        if error is not None:
+            self._done = True
+            raise error
+        if item is None:
+            self._done = True
+        return item
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def __enter__(self) -> "_Ahead":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

@@ -17,7 +17,6 @@ run's recording adds a last ``status`` column (``frame_status``).
 
 from __future__ import annotations
 
-import itertools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,9 @@ from ..model import Robot, Shape
 EULER_SUFFIXES = ("roll_deg", "pitch_deg", "yaw_deg")
 QUATERNION_SUFFIXES = ("qw", "qx", "qy", "qz")
 _SENSOR_SUFFIXES = EULER_SUFFIXES + QUATERNION_SUFFIXES
+
+
+_BLOCK_BYTES = 1 << 22  # ANGLES.csv is read this much at a time
 
 
 class CsvError(ValueError):
@@ -113,7 +115,7 @@ class AnglesReader:
         self.allow_cut = allow_cut
         self.truncated = 0
         try:
-            self._file: IO[str] = open(path, "r", encoding="utf-8-sig", errors="replace")
+            self._file: IO[bytes] = open(path, "rb")
         except FileNotFoundError:
             raise CsvError(f"{self.path}: angles file not found") from None
         except IsADirectoryError:
@@ -126,7 +128,6 @@ class AnglesReader:
         except BaseException:
             self._file.close()
             raise
-        self._next_line = 2
         self._started = False
 
     # ---- header ----
@@ -135,11 +136,24 @@ class AnglesReader:
         return CsvError(f"{self.path}:{line}: {message}" if line else f"{self.path}: {message}")
 
     def _read_header(self) -> None:
-        header_line = self._file.readline()
+        data = self._file.read(_BLOCK_BYTES)
+        if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark
+            data = data[3:]
+        while True:  # the header line: up to the first line end (\n, \r\n or \r)
+            end = min((k for k in (data.find(b"\n"), data.find(b"\r")) if k >= 0), default=-1)
+            more = self._file.read(_BLOCK_BYTES) if end < 0 or end == len(data) - 1 else b""
+            if not more:
+                break
+            data += more
+        if end < 0:
+            end = len(data)
+        rest = end + (2 if data[end:end + 2] == b"\r\n" else 1)
+        header_line = data[:end].decode("utf-8", errors="replace")
+        self._data, self._start = data, min(rest, len(data))
         expected = ",".join(angles_header(self.robot)[:4]) + ",..."
-        if not header_line:
+        if not data:
             raise self._error(None, f"empty file; expected a header line such as '{expected}'")
-        names = [name.strip().strip('"').strip() for name in header_line.rstrip("\r\n").split(",")]
+        names = [name.strip().strip('"').strip() for name in header_line.split(",")]
         if not any(names):
             raise self._error(1, f"empty header line; expected a header such as '{expected}'")
         self.header = names
@@ -173,7 +187,10 @@ class AnglesReader:
         self.columns = ["t_s"] + sensor_columns
         self._usecols = [index[name] for name in self.columns]
         self._width = width
-        self._commas = len(names) - 1
+        self._cells = len(names)
+        self._slots = [-1] * len(names)  # the column of a chunk's table each cell goes to, or -1
+        for slot, c in enumerate(self._usecols):
+            self._slots[c] = slot
 
     def _estimate_rows(self) -> int:
         size = os.path.getsize(self.path)
@@ -190,70 +207,50 @@ class AnglesReader:
         if self._started:
             raise RuntimeError("an AnglesReader can be iterated only once")
         self._started = True
+        data, start, line, final = self._data, self._start, 2, False
+        self._data = b""
+        b, width = self.robot.sensor_count, self._width
         while True:
-            lines = list(itertools.islice(self._file, self.chunk_rows))
-            if lines and self.allow_cut and not lines[-1].endswith("\n") and not self._whole_row(lines[-1]):
-                lines.pop()  # the file ends inside this row
-                self.truncated = 1
-            if not lines:
+            values = np.empty((self.chunk_rows, len(self.columns)))
+            lines = np.empty(self.chunk_rows, dtype=np.int64)
+            rows = 0
+            while rows < self.chunk_rows:
+                added, start, line, error = _core.parse_rows(data, start, final, self._cells, self._slots, values,
+                                                             lines, rows, line)
+                rows += added
+                if error is not None:
+                    if self.allow_cut and final and not any(c in data[start:] for c in (b"\n", b"\r")):
+                        self.truncated = 1  # the file ends inside its last row: a cut, not a bad row
+                        start = len(data)
+                        break
+                    self._raise(*error)
+                if rows == self.chunk_rows or final:  # full, or the whole file parsed
+                    break
+                more = self._file.read(_BLOCK_BYTES)  # the parser stopped at the end of what was read
+                data, start, final = data[start:] + more, 0, not more
+            if rows:
+                table = values[:rows]
+                t_s = np.ascontiguousarray(table[:, 0])
+                angles = np.ascontiguousarray(table[:, 1:]).reshape(rows, b, width)
+                if self.kind == "quaternion":
+                    self._check_norms(angles, lines[:rows])
+                yield AnglesChunk(t_s, angles, lines[:rows].copy())
+            if final and start >= len(data):
                 return
-            first = self._next_line
-            self._next_line += len(lines)
-            chunk = self._parse(lines, first)
-            if len(chunk):
-                yield chunk
 
-    def _parse(self, lines: list[str], first: int) -> AnglesChunk:
-        line_numbers = np.arange(first, first + len(lines))
-        counts = [line.count(",") for line in lines]
-        if counts.count(self._commas) != len(lines):  # blank lines to skip, or a bad row
-            keep = [k for k, line in enumerate(lines) if line.strip()]
-            if any(counts[k] != self._commas for k in keep):
-                self._raise_first_problem(lines, first)
-            lines = [lines[k] for k in keep]
-            line_numbers = line_numbers[keep]
-            if not lines:
-                return AnglesChunk(np.empty(0), np.empty((0, self.robot.sensor_count, self._width)), line_numbers)
-        try:
-            table = np.loadtxt(lines, delimiter=",", usecols=self._usecols, dtype=np.float64,
-                               comments=None, quotechar=None, ndmin=2)
-        except ValueError as e:
-            self._raise_first_problem(lines, int(line_numbers[0]), line_numbers, str(e))
-        if not np.isfinite(table).all():
-            self._raise_first_problem(lines, int(line_numbers[0]), line_numbers)
-        t_s = np.ascontiguousarray(table[:, 0])
-        angles = np.ascontiguousarray(table[:, 1:]).reshape(len(table), self.robot.sensor_count, self._width)
-        if self.kind == "quaternion":
-            self._check_norms(angles, line_numbers)
-        return AnglesChunk(t_s, angles, line_numbers)
-
-    def _whole_row(self, line: str) -> bool:
-        parts = line.split(",")
-        return len(parts) == self._commas + 1 and not any(_cell_problem(parts[c]) for c in self._usecols)
-
-    def _raise_first_problem(self, lines: list[str], first: int, line_numbers: np.ndarray | None = None,
-                             numpy_message: str = "") -> None:
-        """Find the first bad row or cell of a block in Python and raise CsvError for it."""
-        cells = self._commas + 1
-        for k, line in enumerate(lines):
-            number = first + k if line_numbers is None else int(line_numbers[k])
-            if not line.strip():
-                continue
-            parts = line.rstrip("\r\n").split(",")
-            if len(parts) < cells:
-                name = self.header[len(parts)] or "(unnamed)"
-                raise self._error(number, f"column '{name}' (column {len(parts) + 1}): missing; the row has "
-                                          f"{len(parts)} cells, the header {cells}")
-            if len(parts) > cells:
-                raise self._error(number, f"the row has {len(parts)} cells, the header {cells}")
-            for c in sorted(self._usecols):
-                problem = _cell_problem(parts[c])
-                if problem:
-                    raise self._error(number, f"column '{self.header[c]}' (column {c + 1}): "
-                                              f"{parts[c].strip()!r} {problem}")
-        lo = first if line_numbers is None else int(line_numbers[0])
-        hi = lo + len(lines) - 1 if line_numbers is None else int(line_numbers[-1])
-        raise self._error(None, f"lines {lo}-{hi}: {numpy_message or 'unreadable rows'}")
+    def _raise(self, line: int, problem: str, cell: int, count: int, text: bytes) -> None:
+        """CsvError for the first bad row or cell the parser found (_core.parse_rows)."""
+        cells = self._cells
+        if problem == "short":
+            name = self.header[count] or "(unnamed)"
+            raise self._error(line, f"column '{name}' (column {count + 1}): missing; the row has {count} cells, "
+                                    f"the header {cells}")
+        if problem == "long":
+            raise self._error(line, f"the row has {count} cells, the header {cells}")
+        why = {"empty": "is empty; a number is expected", "number": "is not a number",
+               "finite": "is not a finite number"}[problem]
+        raise self._error(line, f"column '{self.header[cell]}' (column {cell + 1}): "
+                                f"{text.decode('utf-8', errors='replace').strip()!r} {why}")
 
     def _check_norms(self, wxyz: np.ndarray, line_numbers: np.ndarray) -> None:
         tolerance = _core.QUATERNION_NORM_TOLERANCE
@@ -298,13 +295,21 @@ def shape_columns(robot: Robot, twist: bool = True) -> list[str]:
     return names
 
 
-def shape_table(t_s: np.ndarray, shape: Shape) -> np.ndarray:
-    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array (columns ``shape_columns``)."""
+def shape_table(t_s: np.ndarray, shape: Shape, out: np.ndarray | None = None) -> np.ndarray:
+    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array (columns ``shape_columns``);
+    ``out``: a float64 array of at least T rows of those columns to fill (reused by writers), its first T
+    rows are returned."""
     t_s = np.asarray(t_s, dtype=np.float64)
     frames, n = len(t_s), shape.modules
     if shape.frames != frames:
         raise ValueError(f"t_s has {frames} values but the shape {shape.frames} frames")
-    table = np.empty((frames, 1 + 2 * n + 6 * (n + 1) + n))
+    columns = 1 + 2 * n + 6 * (n + 1) + n
+    if out is None:
+        table = np.empty((frames, columns))
+    elif out.dtype != np.float64 or out.ndim != 2 or out.shape[1] != columns or len(out) < frames:
+        raise ValueError(f"out must be a float64 array of at least ({frames}, {columns}), got {out.dtype} {out.shape}")
+    else:
+        table = out[:frames]
     table[:, 0] = t_s
     table[:, 1 : 1 + 2 * n] = shape.joint_deg.reshape(frames, 2 * n)
     poses = table[:, 1 + 2 * n : 1 + 2 * n + 6 * (n + 1)].reshape(frames, n + 1, 6)
@@ -391,11 +396,18 @@ class ShapeWriter:
     """Writes SHAPE.csv rows to a binary file: the header on construction, then ``write`` batches.
     With ``chain``, the chain estimator's health columns too (``chain_columns``)."""
 
-    def __init__(self, file: IO[bytes], robot: Robot, chain: bool = False):
+    def __init__(self, file: IO[bytes], robot: Robot, chain: bool = False, threads: int = 1):
         self.file = file
         self.robot = robot
         self.chain = chain
+        self.threads = threads  # formatting threads (0: all cores); the text is the same
         self.rows = 0
+        self._table = np.empty((0, len(shape_columns(robot))))
+        # two formatters in turn: one's text may still be being written (a WriteBehind file) while
+        # the other formats the next batch; _written[k]: set once formatter k's text is written
+        self._formatters = (_core.CsvFormatter(), _core.CsvFormatter())
+        self._written: list[Any] = [None, None]
+        self._turn = 0
         file.write((",".join(shape_columns(robot) + (chain_columns(robot) if chain else [])) + "\n").encode())
 
     def write(self, t_s: np.ndarray, shape: Shape, health: Any = None) -> None:
@@ -405,9 +417,21 @@ class ShapeWriter:
             raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
         if self.chain != (health is not None):
             raise ValueError("a chain writer needs the frames' health, another writer none")
-        table = shape_table(t_s, shape)
+        if len(self._table) < len(t_s):
+            self._table = np.empty((len(t_s), self._table.shape[1]))
+        table = shape_table(t_s, shape, out=self._table)
         if health is None:
-            self.file.write(format_csv_rows(table, trim_first_column=True))
+            k = self._turn
+            self._turn = 1 - k
+            if self._written[k] is not None:
+                self._written[k].wait()  # its buffers are free again
+            parts = self._formatters[k].format(table, 6, True, self.threads)  # valid until its next call
+            write_views = getattr(self.file, "write_views", None)  # a WriteBehind
+            if write_views is not None:
+                self._written[k] = write_views(parts)
+            else:
+                for part in parts:
+                    self.file.write(part)
         else:
             self.file.write(format_csv_rows_with_text(table, chain_cells(health), trim_first_column=True))
         self.rows += len(t_s)
