@@ -12,9 +12,28 @@ formats: docs/formats.md.
 """
 
 from ._version import __version__
-from .io.csv import CsvError
-from .model import JOINT_ORDERS, Geometry, Robot, RobotFileError, Sensor, Shape, Tool
-from .sources import Frame, FrameAssembler, Sample, Source, SourceError, frames, open_source
+
+# The names below are imported on first use (PEP 562), so that `import snakesense.cli` and
+# `snakesense --version` do not load numpy and the C extension.
+_LAZY = {"CsvError": "io.csv", "JOINT_ORDERS": "model", "Geometry": "model", "Robot": "model",
+         "RobotFileError": "model", "Sensor": "model", "Shape": "model", "Tool": "model", "Frame": "sources",
+         "FrameAssembler": "sources", "Sample": "sources", "Source": "sources", "SourceError": "sources",
+         "frames": "sources", "open_source": "sources"}
 
 __all__ = ["CsvError", "Frame", "FrameAssembler", "Geometry", "JOINT_ORDERS", "Robot", "RobotFileError", "Sample",
            "Sensor", "Shape", "Source", "SourceError", "Tool", "__version__", "frames", "open_source"]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'snakesense' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

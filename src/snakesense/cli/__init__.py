@@ -8,20 +8,29 @@ package parses arguments or prints status lines.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
+from types import ModuleType
 from typing import Sequence
 
 from .._version import __version__
-from ..io.csv import CsvError
-from ..model import RobotFileError
-from . import calibrate, check, convert, demo, record, run, sensors, shape, simulate, urdf, validate, view, wt901
-from .common import CONVENTIONS, describe_error
 
-# In the order of `snakesense --help`.
-COMMANDS = (shape, urdf, record, convert, sensors, run, view, demo, wt901, simulate, validate, calibrate, check)
+# The command modules, in the order of `snakesense --help`. Each is imported only when needed: a
+# command's run imports only its own module (start-up stays cheap: `snakesense shape` does not load
+# the web server, and `snakesense --version` not even numpy).
+COMMANDS = ("shape", "urdf", "record", "convert", "sensors", "run", "view", "demo", "wt901", "simulate", "validate",
+            "calibrate", "check")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_module(name: str) -> ModuleType:
+    """The module of command ``name`` (snakesense.cli.NAME: ``register(sub)`` and ``run(args)``)."""
+    return importlib.import_module(f"{__name__}.{name}")
+
+
+def build_parser(commands: Sequence[str] = COMMANDS) -> argparse.ArgumentParser:
+    """The argument parser with the subcommands ``commands`` (default: all of them)."""
+    from .common import CONVENTIONS
+
     parser = argparse.ArgumentParser(
         prog="snakesense", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Shape sensing of snake-like robots from a network of WT901 AHRS IMUs: "
@@ -29,14 +38,34 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=CONVENTIONS)
     parser.add_argument("--version", action="version", version=f"snakesense {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in COMMANDS:
-        command.register(sub)
+    for name in commands:
+        command_module(name).register(sub)
     return parser
+
+
+def _commands_for(argv: list[str]) -> Sequence[str] | None:
+    """The commands to register for ``argv``: only the one it names (the first word; the top level has
+    no options with values), none for a plain --version, None (all) otherwise (--help, mistakes)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return (word,) if word in COMMANDS else None
+        if word in ("-h", "--help"):
+            return None
+    return () if "--version" in argv else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = _commands_for(argv)
+    if commands == ():  # as argparse's version action, without building every command's parser
+        print(f"snakesense {__version__}")
+        raise SystemExit(0)
+    args = build_parser(COMMANDS if commands is None else commands).parse_args(argv)
+    from ..io.csv import CsvError
+    from ..model import RobotFileError
+    from .common import describe_error
+
     try:
         return args.func(args)
     except (RobotFileError, CsvError, ValueError, OSError) as e:
@@ -49,4 +78,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "build_parser", "command_module", "main"]
