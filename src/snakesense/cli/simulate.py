@@ -26,7 +26,7 @@ from ..io.atomic import atomic_output
 from ..model import Robot, RobotFileError
 from ..sim.live import CanTransmitter, PtyTransmitter, play
 from ..sim.motion import MOTION_KINDS
-from ..sim.simulate import DEFAULT_SECONDS, OUTPUTS, Simulation, output_for, simulate, write_output, write_truth
+from ..sim.simulate import DEFAULT_SECONDS, OUTPUTS, Simulation, output_for, simulate, write_outputs
 from ..sim.tracker import load_tracker_profile, simulate_tracker, write_tracker
 from ..sources.can import parse_can_uri
 from .common import describe_error, non_negative, non_negative_int, positive, stop_on_signals
@@ -166,7 +166,7 @@ def _run(args: argparse.Namespace) -> int:
     transmitter = None if destination is None else _open_destination(destination, robot)  # fails before any file
     try:
         if args.output or args.truth:
-            _write_files(sim, args, motion, time.perf_counter() - started, say)
+            _write_files(sim, args, motion, started, say)
         if tracker_model is not None:
             record = simulate_tracker(sim, tracker_model)
             write_tracker(args.tracker, record, tracker_model)
@@ -180,23 +180,21 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_files(sim: Simulation, args: argparse.Namespace, motion: str, seconds: float, say: Any) -> None:
-    robot, rec = sim.robot, sim.recording
+def _write_files(sim: Simulation, args: argparse.Namespace, motion: str, started: float, say: Any) -> None:
+    robot = sim.robot
     wrote = []
-    if args.truth:
-        t_s, _ = sim.angles_table(args.rate)
-        truth = sim.truth(t_s)
     with contextlib.ExitStack() as files:  # all renamed into place only when all are complete
+        output = (args.output, files.enter_context(atomic_output(args.output))) if args.output else None
+        truth = files.enter_context(atomic_output(args.truth)) if args.truth else None
+        what, truth_rows = write_outputs(sim, args.rate, output, truth)  # streamed, a stretch at a time
         if args.output:
-            what = write_output(args.output, sim, args.rate, out=files.enter_context(atomic_output(args.output)))
             wrote.append(f"{what} to {args.output}")
         if args.truth:
-            write_truth(args.truth, robot, t_s, truth, out=files.enter_context(atomic_output(args.truth)))
-            wrote.append(f"the truth ({len(t_s)} rows at {args.rate:g} Hz) to {args.truth}")
+            wrote.append(f"the truth ({truth_rows} rows at {args.rate:g} Hz) to {args.truth}")
     say(f"simulated {robot.sensor_count} sensors of '{robot.name}' ({sim.profile.name} profile, "
         f"{sim.profile.rate_hz:g} Hz) over {sim.duration_s:g} s of {motion} motion, seed {args.seed}: "
-        f"{len(rec) * robot.sensor_count - rec.dropped} samples ({rec.dropped} dropped) in {seconds:.2f} s; "
-        f"wrote {' and '.join(wrote)}")
+        f"{sim.samples_total - sim.samples_dropped} samples ({sim.samples_dropped} dropped) in "
+        f"{time.perf_counter() - started:.2f} s; wrote {' and '.join(wrote)}")
 
 
 def _open_destination(destination: str, robot: Robot) -> Any:

@@ -86,6 +86,17 @@ class Motion:
             out[moving] = base
         return out
 
+    def joint_deg_blocks(self, t_s: Any, block: int = 4096) -> np.ndarray:
+        """``joint_deg(t_s)``, computed ``block`` times at a time (the same values: each time is on its
+        own), so that the temporaries of a long t_s stay small."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        if len(t) <= block:
+            return self.joint_deg(t)
+        out = np.empty((len(t), self.n, 2))
+        for first in range(0, len(t), block):
+            out[first:first + block] = self.joint_deg(t[first:first + block])
+        return out
+
     def __repr__(self) -> str:
         length = "endless" if self.duration_s is None else f"{self.duration_s:g} s"
         return f"<Motion {self.kind} of {self.n} modules, {length}>"
