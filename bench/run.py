@@ -301,39 +301,116 @@ def write_angles_csv(path: Path, n: int, rows: int, chunk: int = 36_000) -> None
             np.savetxt(f, np.column_stack([t, euler.reshape(count, -1)]), fmt=fmt)
 
 
-def cli_timing(rows: int, repeats: int, n: int = 20) -> dict:
+# How a build's command line runs: this tree's through its installed entry point; the baseline's
+# (installed as snakesense_base into its site directory by build_baseline) through the same main().
+BASE_MAIN = "import sys; sys.path.insert(0, sys.argv.pop(1)); from snakesense_base.cli import main; sys.exit(main())"
+
+
+def cli_command(build: str, baseline: dict | None) -> list[str]:
+    if build == "after":
+        return [str(Path(sys.executable).with_name("snakesense"))]
+    return [sys.executable, "-c", BASE_MAIN, str(baseline["site"])]
+
+
+# A small launcher in between: a child forked from this (large) process would carry its resident
+# memory into ru_maxrss (Linux keeps the high-water mark across fork and exec), so a fresh
+# interpreter forks the command, waits for it with os.wait4 and prints seconds, peak RSS and status.
+LAUNCHER = """
+import json, os, subprocess, sys, time
+with open(sys.argv[1], "wb") as err:
+    start = time.perf_counter()
+    proc = subprocess.Popen(sys.argv[2:], stdout=subprocess.DEVNULL, stderr=err)
+    _, status, usage = os.wait4(proc.pid, 0)
+    seconds = time.perf_counter() - start
+print(json.dumps({"seconds": seconds, "maxrss_kb": usage.ru_maxrss, "status": os.waitstatus_to_exitcode(status)}))
+"""
+
+
+def measured_run(cmd: list[str]) -> tuple[float, float, str]:
+    """Run cmd as a child of a small launcher: (wall seconds, its peak RSS in MB from os.wait4, stderr);
+    exits on failure."""
+    with tempfile.NamedTemporaryFile(prefix="snakesense-bench-", suffix=".err") as err:
+        done = subprocess.run([sys.executable, "-c", LAUNCHER, err.name, *cmd], capture_output=True, text=True,
+                              check=True)
+        result = json.loads(done.stdout)
+        stderr = Path(err.name).read_text(errors="replace")
+    if result["status"] != 0:
+        sys.exit(f"bench: {' '.join(cmd)} exited with {result['status']}:\n{stderr}")
+    return result["seconds"], result["maxrss_kb"] / 1024.0, stderr  # ru_maxrss: KB on Linux
+
+
+def file_digest(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def cli_timing(rows: int, repeats: int, baseline: dict | None, n: int = 20,
+               simulate_s: tuple[float, float] = (60.0, 1800.0)) -> dict:
+    """`snakesense shape` on a generated recording (seconds, peak RSS) and `snakesense simulate` of a short
+    and a long run (seconds, peak RSS), for this tree ("after") and the baseline ("before"), repeats
+    interleaved build by build; the outputs of the two builds are compared byte for byte."""
     exe = Path(sys.executable).with_name("snakesense")
     if not exe.exists():
         sys.exit(f"bench: {exe} not found (is snakesense installed in this environment?)")
+    builds = ["after"] + (["before"] if baseline is not None else [])
     with tempfile.TemporaryDirectory(prefix="snakesense-bench-") as tmp:
         tmp = Path(tmp)
-        robot_toml, angles, shape = tmp / "robot.toml", tmp / "angles.csv", tmp / "shape.csv"
+        robot_toml, angles = tmp / "robot.toml", tmp / "angles.csv"
         robot_toml.write_text(f'name = "bench-n{n}"\nmodules = {n}\nd1_mm = 25.0\nd2_mm = 25.0\n'
                               '[tool]\nxyz_mm = [0, 0, 40]\n')
         print(f"bench: writing a {rows / 360000:.2g}-hour recording ({rows} rows, n = {n}) ...", flush=True)
         write_angles_csv(angles, n, rows)
-        cmd = [str(exe), "shape", str(robot_toml), str(angles), "-o", str(shape), "--quiet"]
-        seconds = []
-        for _ in range(repeats):
-            shape.unlink(missing_ok=True)
-            start = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            seconds.append(time.perf_counter() - start)
-            if proc.returncode != 0:
-                sys.exit(f"bench: {' '.join(cmd)} exited with {proc.returncode}:\n{proc.stderr}")
-        startup = []
+        shape = {b: {"seconds": [], "peak_rss_mb": []} for b in builds}
+        digests = {}
+        for r in range(repeats):
+            for b in builds:
+                out = tmp / f"shape-{b}.csv"
+                out.unlink(missing_ok=True)
+                print(f"bench: shape, {b}, repeat {r + 1}/{repeats} ...", flush=True)
+                sec, rss, _ = measured_run(cli_command(b, baseline) + ["shape", str(robot_toml), str(angles), "-o",
+                                                                      str(out), "--quiet"])
+                shape[b]["seconds"].append(sec)
+                shape[b]["peak_rss_mb"].append(rss)
+                if r == 0:
+                    with open(out) as f:
+                        written = sum(1 for _ in f) - 1
+                    if written != rows:
+                        sys.exit(f"bench: the {b} CLI wrote {written} rows, expected {rows}")
+                    digests[b] = file_digest(out)
+                out.unlink()
+        startup = {b: [] for b in builds}
         for _ in range(3):  # the interpreter and import cost inside each run above
-            start = time.perf_counter()
-            subprocess.run([str(exe), "--version"], check=True, capture_output=True)
-            startup.append(time.perf_counter() - start)
-        with open(shape) as f:
-            written = sum(1 for _ in f) - 1
-        if written != rows:
-            sys.exit(f"bench: the CLI wrote {written} rows, expected {rows}")
-        return {"modules": n, "rows": rows, "input_mb": angles.stat().st_size / 1e6,
-                "output_mb": shape.stat().st_size / 1e6, "seconds": stats(seconds),
-                "startup_seconds": stats(startup),
-                "command": "snakesense shape robot.toml angles.csv -o shape.csv --quiet"}
+            for b in builds:
+                startup[b].append(measured_run(cli_command(b, baseline) + ["--version"])[0])
+        simulate = {b: {} for b in builds}
+        sim_digests = {}
+        for seconds in simulate_s:
+            for b in builds:
+                out = tmp / f"sim-{b}.csv"
+                print(f"bench: simulate --seconds {seconds:g}, {b} ...", flush=True)
+                sec, rss, _ = measured_run(cli_command(b, baseline) + ["simulate", str(robot_toml), "--seconds",
+                                                                      f"{seconds:g}", "-o", str(out), "--quiet"])
+                simulate[b][f"{seconds:g}"] = {"seconds": sec, "peak_rss_mb": rss}
+                if seconds == simulate_s[0]:
+                    sim_digests[b] = file_digest(out)
+                out.unlink()
+        result = {"modules": n, "rows": rows, "input_mb": angles.stat().st_size / 1e6,
+                  "builds": builds, "baseline": None if baseline is None else {"ref": baseline["ref"],
+                                                                               "sha": baseline["sha"]},
+                  "shape": {b: {"seconds": stats(v["seconds"]), "peak_rss_mb": max(v["peak_rss_mb"]),
+                                "peak_rss_mb_repeats": v["peak_rss_mb"]} for b, v in shape.items()},
+                  "startup_seconds": {b: stats(v) for b, v in startup.items()},
+                  "simulate": simulate, "simulate_seconds": list(simulate_s),
+                  "shape_output_identical": len(set(digests.values())) == 1 if len(digests) > 1 else None,
+                  "simulate_output_identical": len(set(sim_digests.values())) == 1 if len(sim_digests) > 1 else None,
+                  "command": "snakesense shape robot.toml angles.csv -o shape.csv --quiet; "
+                             "snakesense simulate robot.toml --seconds S -o angles.csv --quiet"}
+        return result
 
 
 # ---------------------------------------------------------------- report
@@ -457,12 +534,36 @@ def legend(batch_frames: int, threads_all: int, repeats: int, batch_repeats: int
 
 
 def cli_markdown(cli: dict) -> str:
-    s = cli["seconds"]
-    return (f"`snakesense shape` on a {cli['rows'] / 360000:.2g}-hour recording ({cli['rows']} rows at 100 Hz, "
-            f"n = {cli['modules']}, {cli['input_mb']:.0f} MB in, {cli['output_mb']:.0f} MB out): "
-            f"{s['min']:.2f} s best of {len(s['repeats'])} (median {s['median']:.2f} s), "
-            f"{cli['rows'] / s['min']:.0f} rows/s, as a subprocess; that includes start-up "
-            f"(`snakesense --version`: {cli['startup_seconds']['min']:.2f} s).")
+    hours = cli["rows"] / 360000
+    short, long_ = (f"{x:g}" for x in cli["simulate_seconds"])
+    rows = ["| build | shape: s (best of %d, median) | shape: peak RSS MB | start-up s | simulate %s s: s, MB | "
+            "simulate %s s: s, MB | simulate RSS ratio |" % (len(cli["shape"]["after"]["seconds"]["repeats"]), short,
+                                                             long_),
+            "|---|---|---|---|---|---|---|"]
+    for b in cli["builds"]:
+        s, sim = cli["shape"][b], cli["simulate"][b]
+        ratio = sim[long_]["peak_rss_mb"] / sim[short]["peak_rss_mb"]
+        name = b if b == "after" else f"before ({cli['baseline']['ref']}, {cli['baseline']['sha'][:12]})"
+        rows.append(f"| {name} | {s['seconds']['min']:.2f} ({s['seconds']['median']:.2f}) | {s['peak_rss_mb']:.0f} | "
+                    f"{cli['startup_seconds'][b]['min']:.2f} | {sim[short]['seconds']:.1f}, "
+                    f"{sim[short]['peak_rss_mb']:.0f} | {sim[long_]['seconds']:.1f}, {sim[long_]['peak_rss_mb']:.0f} | "
+                    f"{ratio:.2f} |")
+    after = cli["shape"]["after"]
+    sim = cli["simulate"]["after"]
+    ratio = sim[long_]["peak_rss_mb"] / sim[short]["peak_rss_mb"]
+    met = (after["seconds"]["min"] <= 4.0, after["peak_rss_mb"] < 300.0, abs(ratio - 1.0) <= 0.30)
+    same = ""
+    if cli["shape_output_identical"] is not None:
+        same = (f" The outputs of the two builds are {'byte for byte the same' if cli['shape_output_identical'] else 'DIFFERENT'}"
+                f" (shape) and {'the same' if cli['simulate_output_identical'] else 'DIFFERENT'} (simulate {short} s).")
+    return ("\n".join(rows) + "\n\n"
+            f"`snakesense shape` on a {hours:.2g}-hour recording ({cli['rows']} rows at 100 Hz, n = {cli['modules']}, "
+            f"{cli['input_mb']:.0f} MB in) as a subprocess, start-up included (`snakesense --version` alone: the "
+            f"start-up column); peak RSS from os.wait4; `snakesense simulate` of {short} s and {long_} s at n = "
+            f"{cli['modules']} to ANGLES.csv.{same} Targets (issue 15, 1-hour file): shape <= 4 s "
+            f"{'met' if met[0] else 'NOT met'} ({after['seconds']['min']:.2f} s), peak RSS < 300 MB "
+            f"{'met' if met[1] else 'NOT met'} ({after['peak_rss_mb']:.0f} MB), simulate {short} s vs {long_} s "
+            f"peak RSS within 30% {'met' if met[2] else 'NOT met'} (ratio {ratio:.2f}).")
 
 
 def _json_default(value):
@@ -498,8 +599,11 @@ def main(argv: list[str] | None = None) -> int:
     if openblas:
         print(f"bench: note: {' '.join(f'{k}={v}' for k, v in openblas.items())} is set (affects numpy's BLAS calls)")
 
+    simulate_s = (60.0, 180.0) if args.quick else (60.0, 1800.0)
     if args.cli:
-        cli = cli_timing(cli_rows, cli_repeats)
+        ref = args.baseline or ("none" if args.quick else "main")
+        baseline = None if ref.lower() == "none" else build_baseline(ref)
+        cli = cli_timing(cli_rows, cli_repeats, baseline, simulate_s=simulate_s)
         md = cli_markdown(cli)
         print(md)
         write_results("cli", md, {"machine": machine_info(None), "quick": args.quick, "cli": cli})
@@ -538,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
                          "baseline": None if baseline is None else {"ref": baseline["ref"], "sha": baseline["sha"]}},
             "results": rows}
     if not args.no_cli:
-        data["cli"] = cli_timing(cli_rows, cli_repeats)
+        data["cli"] = cli_timing(cli_rows, cli_repeats, baseline, simulate_s=simulate_s)
         md += "\n\n" + cli_markdown(data["cli"])
     print()
     print(md)

@@ -123,7 +123,7 @@ def shape_writer(path: str | Path, out: IO[bytes], robot: Robot, kind: str = "eu
 
 
 def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
-              progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 20000,
+              progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 8192,
               estimator: str = "direct", options: dict[str, Any] | None = None) -> ShapeStats:
     """Stream ANGLES.csv through the estimator (ESTIMATORS; ``options`` its keyword arguments) into
     SHAPE.csv (written atomically), chunk by chunk.
