@@ -102,6 +102,8 @@ class AnglesReader:
     ``columns`` (the columns used: t_s then the sensor columns in sensor order),
     ``rows_total_estimate`` (from the file size; for progress bars). Iterating yields
     AnglesChunk objects; any bad cell raises CsvError. Use as a context manager or close().
+    The file is read in blocks of 4 MB and parsed by the extension (snakesense/_csv.cpp,
+    ``_core.parse_rows``), which names the first bad row or cell.
     With ``allow_cut``, a last line without its line end that is not a whole row (a file cut
     short: a copy cut off, a recording still being written) is left out and ``truncated`` is 1.
     """
@@ -382,8 +384,8 @@ def format_csv_rows_with_text(values: np.ndarray, texts: list[bytes], trim_first
 def format_csv_rows(values: np.ndarray, trim_first_column: bool = False, decimals: int = 6) -> bytes:
     """CSV text of a (rows, columns) float array, every value fixed with 6 decimals.
 
-    Correctly rounded (C++ std::to_chars in the extension), except that -0.000000 is
-    written as 0.000000. With ``trim_first_column`` the first column drops trailing zero
+    Correctly rounded (as printf's %.6f; the extension's formatter, snakesense/_csv.cpp), except
+    that -0.000000 is written as 0.000000. With ``trim_first_column`` the first column drops trailing zero
     decimals (keeping one).
     """
     values = np.ascontiguousarray(values, dtype=np.float64)
@@ -394,7 +396,9 @@ def format_csv_rows(values: np.ndarray, trim_first_column: bool = False, decimal
 
 class ShapeWriter:
     """Writes SHAPE.csv rows to a binary file: the header on construction, then ``write`` batches.
-    With ``chain``, the chain estimator's health columns too (``chain_columns``)."""
+    With ``chain``, the chain estimator's health columns too (``chain_columns``). ``threads``: the
+    formatter's (0: all cores). To a snakesense.io.atomic.WriteBehind file the text goes in the
+    formatter's own buffers, written by its thread while the next batch is formatted."""
 
     def __init__(self, file: IO[bytes], robot: Robot, chain: bool = False, threads: int = 1):
         self.file = file
