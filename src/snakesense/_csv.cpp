@@ -6,6 +6,8 @@
 //       rounded (as printf's %.*f), "-0.000000" written as "0.000000"; `trim_first`: the first column
 //       drops trailing zero decimals (keeping one). Threads split the rows; the text is the same.
 //   CsvFormatter().format(table, decimals, trim_first, threads=1) -> [memoryview, ...]
+//   CsvFormatter().format_columns([column, ...], decimals, trim_first, threads=1) -> [memoryview, ...]
+//       (columns: float64 1-D arrays of equal length, any stride: views of a Shape's buffer)
 //       the same text in parts (one per thread) in buffers the formatter keeps and reuses: valid
 //       until its next call (for a writer that writes them out at once).
 //   parse_rows(data, start, final, cells, slots, values, lines, row, line) -> (rows, start, line, error)
@@ -146,18 +148,20 @@ char *format_value(char *cell, double v, int decimals, bool trim) {
     return last;
 }
 
-// Rows r0..r1 of a (rows, cols) table as CSV text at p (room for a row of 400-char cells each); returns the end.
+// Row r of the columns (column c's value of row r: column[c][r * stride[c]]) as CSV text at p (room
+// for a row of 400-char cells); returns the end.
 template <int D>
-char *format_row(char *p, const double *row, size_t cols, int decimals, bool trim_first) {
+char *format_row(char *p, const double *const *column, const ptrdiff_t *stride, size_t r, size_t cols, int decimals,
+                 bool trim_first) {
     for (size_t c = 0; c < cols; ++c) {
-        p = format_value<D>(p, row[c], decimals, c == 0 && trim_first);
+        p = format_value<D>(p, column[c][(ptrdiff_t)r * stride[c]], decimals, c == 0 && trim_first);
         *p++ = ',';
     }
     if (cols) p[-1] = '\n';
     return p;
 }
 
-using RowFormat = char *(*)(char *, const double *, size_t, int, bool);
+using RowFormat = char *(*)(char *, const double *const *, const ptrdiff_t *, size_t, size_t, int, bool);
 
 RowFormat row_format(int decimals) {
     switch (decimals) {
@@ -180,7 +184,18 @@ RowFormat row_format(int decimals) {
 class Formatter {
   public:
     // The rows of the table as text in `workers` consecutive parts (parts()[w], used_[w] bytes).
+    // The rows of a C-contiguous (rows, cols) table.
     void format(const double *v, size_t rows, size_t cols, int decimals, bool trim_first, int threads) {
+        std::vector<const double *> column(cols);
+        std::vector<ptrdiff_t> stride(cols, (ptrdiff_t)cols);
+        for (size_t c = 0; c < cols; ++c) column[c] = v + c;
+        format(column, stride, rows, decimals, trim_first, threads);
+    }
+
+    // The rows of columns given one by one: row r of column c is column[c][r * stride[c]].
+    void format(const std::vector<const double *> &column, const std::vector<ptrdiff_t> &stride, size_t rows,
+                int decimals, bool trim_first, int threads) {
+        const size_t cols = column.size();
         if (decimals < 0 || decimals > 17) throw nb::value_error("decimals must be 0..17");
         size_t workers = threads <= 0 ? std::max(1u, std::thread::hardware_concurrency()) : (size_t)threads;
         workers = std::max<size_t>(1, std::min(workers, rows / 256));  // threads only for large tables
@@ -201,7 +216,7 @@ class Formatter {
                     p = buffer.data() + at;
                     limit = buffer.data() + buffer.size();
                 }
-                p = format(p, v + r * cols, cols, decimals, trim_first);
+                p = format(p, column.data(), stride.data(), r, cols, decimals, trim_first);
             }
             used_[w] = (size_t)(p - buffer.data());
         };
@@ -240,6 +255,7 @@ class Formatter {
 };
 
 using Table = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Column = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;  // any stride
 
 nb::bytes format_rows(Table table, int decimals, bool trim_first, int threads) {
     Formatter f;
@@ -415,7 +431,21 @@ void bind_csv(nb::module_ &m) {
                  f.format(table.data(), table.shape(0), table.shape(1), decimals, trim_first, threads);
                  return f.views();
              },
-             nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"), nb::arg("threads") = 1);
+             nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"), nb::arg("threads") = 1)
+        .def("format_columns",
+             [](Formatter &f, const std::vector<Column> &columns, int decimals, bool trim_first, int threads) {
+                 std::vector<const double *> column;
+                 std::vector<ptrdiff_t> stride;
+                 const size_t rows = columns.empty() ? 0 : columns[0].shape(0);
+                 for (const Column &c : columns) {
+                     if (c.shape(0) != rows) throw nb::value_error("the columns must have the same length");
+                     column.push_back(c.data());
+                     stride.push_back((ptrdiff_t)c.stride(0));
+                 }
+                 f.format(column, stride, rows, decimals, trim_first, threads);
+                 return f.views();
+             },
+             nb::arg("columns"), nb::arg("decimals"), nb::arg("trim_first"), nb::arg("threads") = 1);
     m.def("format_rows", &format_rows, nb::arg("table"), nb::arg("decimals"), nb::arg("trim_first"),
           nb::arg("threads") = 1);
     m.def("parse_rows", &parse_rows, nb::arg("data"), nb::arg("start"), nb::arg("final"), nb::arg("cells"),

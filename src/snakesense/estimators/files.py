@@ -50,12 +50,13 @@ class ShapeStats:
             self.t_first_s = float(t_s[0])
         self.t_last_s = float(t_s[-1])
         self.rows += len(t_s)
-        g = shape.g_xyz_mm
-        self.g_min_mm = np.minimum(self.g_min_mm, g.min(axis=0))
-        self.g_max_mm = np.maximum(self.g_max_mm, g.max(axis=0))
-        joint = shape.joint_deg  # max |x| as max(max x, -min x): no temporary array
+        # reductions of 1-D views, a tenth of the cost of numpy's reductions over strided axes
+        g = [shape.xyz_mm[:, -1, c] for c in range(3)]
+        self.g_min_mm = np.minimum(self.g_min_mm, [v.min() for v in g])
+        self.g_max_mm = np.maximum(self.g_max_mm, [v.max() for v in g])
+        joint = shape.joint_deg.reshape(-1)  # max |x| as max(max x, -min x): no temporary array
         self.max_abs_joint_deg = np.maximum(self.max_abs_joint_deg,
-                                            np.maximum(joint.max(axis=(0, 1)), -joint.min(axis=(0, 1))))
+                                            [max(joint[a::2].max(), -joint[a::2].min()) for a in range(2)])
         twist = shape.twist_deg.reshape(-1)
         hi, lo = int(np.argmax(twist)), int(np.argmin(twist))
         up, down = twist[hi], -twist[lo]

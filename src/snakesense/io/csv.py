@@ -297,21 +297,13 @@ def shape_columns(robot: Robot, twist: bool = True) -> list[str]:
     return names
 
 
-def shape_table(t_s: np.ndarray, shape: Shape, out: np.ndarray | None = None) -> np.ndarray:
-    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array (columns ``shape_columns``);
-    ``out``: a float64 array of at least T rows of those columns to fill (reused by writers), its first T
-    rows are returned."""
+def shape_table(t_s: np.ndarray, shape: Shape) -> np.ndarray:
+    """The SHAPE.csv rows of a batch Shape as a (T, columns) float64 array (columns ``shape_columns``)."""
     t_s = np.asarray(t_s, dtype=np.float64)
     frames, n = len(t_s), shape.modules
     if shape.frames != frames:
         raise ValueError(f"t_s has {frames} values but the shape {shape.frames} frames")
-    columns = 1 + 2 * n + 6 * (n + 1) + n
-    if out is None:
-        table = np.empty((frames, columns))
-    elif out.dtype != np.float64 or out.ndim != 2 or out.shape[1] != columns or len(out) < frames:
-        raise ValueError(f"out must be a float64 array of at least ({frames}, {columns}), got {out.dtype} {out.shape}")
-    else:
-        table = out[:frames]
+    table = np.empty((frames, 1 + 2 * n + 6 * (n + 1) + n))
     table[:, 0] = t_s
     table[:, 1 : 1 + 2 * n] = shape.joint_deg.reshape(frames, 2 * n)
     poses = table[:, 1 + 2 * n : 1 + 2 * n + 6 * (n + 1)].reshape(frames, n + 1, 6)
@@ -319,6 +311,19 @@ def shape_table(t_s: np.ndarray, shape: Shape, out: np.ndarray | None = None) ->
     poses[:, :, 3:] = shape.rpy_deg
     table[:, 1 + 2 * n + 6 * (n + 1) :] = shape.twist_deg.reshape(frames, n)
     return table
+
+
+def shape_columns_of(t_s: np.ndarray, shape: Shape) -> list[np.ndarray]:
+    """The columns of ``shape_table`` as 1-D views (of t_s and of the Shape's buffer, strided), in its order."""
+    t_s = np.asarray(t_s, dtype=np.float64)
+    if shape.frames != len(t_s):
+        raise ValueError(f"t_s has {len(t_s)} values but the shape {shape.frames} frames")
+    n = shape.modules
+    joint, xyz, rpy, twist = shape.joint_deg, shape.xyz_mm, shape.rpy_deg, shape.twist_deg
+    columns = [t_s] + [joint[:, j, a] for j in range(n) for a in range(2)]
+    for b in range(n + 1):
+        columns += [xyz[:, b, 0], xyz[:, b, 1], xyz[:, b, 2], rpy[:, b, 0], rpy[:, b, 1], rpy[:, b, 2]]
+    return columns + [twist[:, j] for j in range(n)]
 
 
 # ---- the chain estimator's health columns of SHAPE.csv ----
@@ -406,7 +411,6 @@ class ShapeWriter:
         self.chain = chain
         self.threads = threads  # formatting threads (0: all cores); the text is the same
         self.rows = 0
-        self._table = np.empty((0, len(shape_columns(robot))))
         # two formatters in turn: one's text may still be being written (a WriteBehind file) while
         # the other formats the next batch; _written[k]: set once formatter k's text is written
         self._formatters = (_core.CsvFormatter(), _core.CsvFormatter())
@@ -421,15 +425,14 @@ class ShapeWriter:
             raise ValueError(f"shape has {shape.modules} modules, the writer's robot {self.robot.modules}")
         if self.chain != (health is not None):
             raise ValueError("a chain writer needs the frames' health, another writer none")
-        if len(self._table) < len(t_s):
-            self._table = np.empty((len(t_s), self._table.shape[1]))
-        table = shape_table(t_s, shape, out=self._table)
         if health is None:
             k = self._turn
             self._turn = 1 - k
             if self._written[k] is not None:
                 self._written[k].wait()  # its buffers are free again
-            parts = self._formatters[k].format(table, 6, True, self.threads)  # valid until its next call
+            # straight from the Shape's buffer, column by column (no table in between); the text is
+            # valid until the formatter's next call
+            parts = self._formatters[k].format_columns(shape_columns_of(t_s, shape), 6, True, self.threads)
             write_views = getattr(self.file, "write_views", None)  # a WriteBehind
             if write_views is not None:
                 self._written[k] = write_views(parts)
@@ -437,5 +440,6 @@ class ShapeWriter:
                 for part in parts:
                     self.file.write(part)
         else:
+            table = shape_table(t_s, shape)
             self.file.write(format_csv_rows_with_text(table, chain_cells(health), trim_first_column=True))
         self.rows += len(t_s)
