@@ -49,7 +49,7 @@ test-web: $(WEB_STAMP)
 	cd web && npm test
 
 test-py: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(JOBS)
 
 check-layout:
 	$(PYTHON) tools/check_layout.py
