@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import viewer_url  # bench/common.py, beside this file
+from common import serve_with_client  # bench/common.py, beside this file
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -176,22 +176,8 @@ def run_scenario(name: str, robot_file: Path, source: str, seconds: float, warmu
     if record:
         cmd.append(str(tmp / f"rec-{name}".replace(" ", "-")))
     server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    client = None
-    try:
-        url, data = viewer_url(server, f"{name}: the server")
-        client = subprocess.Popen([sys.executable, "-c", CLIENT, url + "ws", str(warmup + seconds + 30)],
-                                  stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        rest = server.communicate(timeout=warmup + seconds + 90)[1]
-        if server.returncode != 0:
-            raise RuntimeError(f"{name}: the server exited with {server.returncode}: {(data + rest).decode()}")
-        client_out, client_err = client.communicate(timeout=30)
-        if client.returncode != 0:
-            raise RuntimeError(f"{name}: the client failed: {client_err}")
-    finally:
-        for p in (server, client):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait(10)
+    client_out = serve_with_client(server, lambda url: [sys.executable, "-c", CLIENT, url + "ws", str(warmup + seconds + 30)],
+                                   f"{name}: the server", warmup + seconds + 90, 30)
     doc = json.loads(out_json.read_text())
     doc["client_frames"] = int(client_out.split()[0])
     doc["name"] = name

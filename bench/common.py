@@ -9,6 +9,7 @@ import select
 import subprocess
 import time
 from pathlib import Path
+from typing import Callable
 
 
 def cpu_model() -> str:
@@ -35,3 +36,27 @@ def viewer_url(proc: subprocess.Popen, what: str, timeout_s: float = 60.0) -> tu
     if url is None:
         raise RuntimeError(f"{what} did not start: {data.decode(errors='replace')}")
     return url, data
+
+
+def serve_with_client(server: subprocess.Popen, client_cmd: Callable[[str], list[str]], what: str,
+                      timeout_s: float, client_timeout_s: float = 60.0) -> str:
+    """Wait for the viewer's address of `server` (a `snakesense run`, stderr a binary pipe), start the
+    client (``client_cmd(url)``, stdout a text pipe), wait for the server's exit, then the client's;
+    RuntimeError with the output of whichever failed. The client's stdout; both are killed if left."""
+    client = None
+    try:
+        url, data = viewer_url(server, what)
+        client = subprocess.Popen(client_cmd(url), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True)
+        rest = server.communicate(timeout=timeout_s)[1]
+        if server.returncode != 0:
+            raise RuntimeError(f"{what} exited with {server.returncode}: {(data + rest).decode()[-4000:]}")
+        client_out, client_err = client.communicate(timeout=client_timeout_s)
+        if client.returncode != 0:
+            raise RuntimeError(f"{what}: the client failed: {client_err[-4000:]}")
+    finally:
+        for p in (server, client):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(10)
+    return client_out
