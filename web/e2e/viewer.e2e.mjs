@@ -152,6 +152,14 @@ async function main() {
     await page.waitForFunction(() => document.body.dataset.link === "live", null, { timeout: TIMEOUT_MS });
     check("page connected", true, { link: "live" });
     await waitSeqAdvance(page, 5, "live frames (data-seq advances)");
+    {
+      const token = new URL(opt.url).searchParams.get("token");
+      const statusUrl = new URL("api/status", opt.url);
+      if (token) statusUrl.searchParams.set("token", token);
+      const status = await (await fetch(statusUrl)).json();
+      const encoding = await page.evaluate(() => ({ page: document.body.dataset.encoding, handled: window.snakesenseViewer.handler.handled }));
+      check("the page reads binary frames (/ws?encoding=binary)", encoding.page === "binary" && status.binary_clients >= 1 && encoding.handled > 0, { ...encoding, binary_clients: status.binary_clients });
+    }
     if (webgl) {
       check("WebGL available", (await page.evaluate(() => document.body.dataset.webgl)) === "ok");
       await page.waitForFunction(() => document.body.dataset.view === "robot", null, { timeout: TIMEOUT_MS });

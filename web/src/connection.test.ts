@@ -3,12 +3,15 @@ import { Backoff } from "./backoff";
 import { Connection, type Deps, type LinkState, type SocketLike } from "./connection";
 import type { Frame, RobotInfo } from "./protocol";
 import { frameJson, ROBOT } from "./testing/fixtures";
+import { TESTDATA } from "./testing/testdata";
+import { readFileSync } from "node:fs";
 
 class FakeSocket implements SocketLike {
   onopen: ((ev: unknown) => void) | null = null;
   onclose: ((ev: unknown) => void) | null = null;
   onerror: ((ev: unknown) => void) | null = null;
   onmessage: ((ev: { data: unknown }) => void) | null = null;
+  binaryType = "blob";
   sent: string[] = [];
   closed = false;
   constructor(readonly url: string) {}
@@ -23,7 +26,7 @@ class FakeSocket implements SocketLike {
     this.onopen?.({});
   }
   message(data: unknown): void {
-    this.onmessage?.({ data: typeof data === "string" ? data : JSON.stringify(data) });
+    this.onmessage?.({ data: typeof data === "string" || data instanceof ArrayBuffer ? data : JSON.stringify(data) });
   }
   drop(): void {
     this.onclose?.({});
@@ -102,6 +105,24 @@ describe("Connection", () => {
     world.socket.message(frameJson(1));
     world.socket.message(frameJson(2));
     expect(log.frames.map((f) => f.seq)).toEqual([1, 2]);
+  });
+
+  it("decodes binary frames (ArrayBuffer) and reads JSON replies beside them", async () => {
+    const { world, log, connection } = setUp();
+    world.robot = { ...ROBOT, modules: 3, d1_mm: [20, 25, 30], d2_mm: [25, 25, 25] };
+    connection.start();
+    await settle();
+    expect(world.socket.binaryType).toBe("arraybuffer");
+    world.socket.open();
+    const bytes = readFileSync(`${TESTDATA}frames/n3-missing.bin`);
+    world.socket.message(bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength));
+    expect(log.frames.map((f) => [f.seq, f.sensors[2].status])).toEqual([[0, "missing"]]);
+    world.socket.message(new ArrayBuffer(8));
+    expect(log.bad).toEqual(["binary frame: expected at least 40 bytes, got 8"]);
+    const reply = connection.command({ cmd: "pause" });
+    world.socket.message({ reply: "pause", ok: true, paused: true });
+    expect((await reply).ok).toBe(true);
+    expect(connection.handled).toBe(3);
   });
 
   it("counts bad messages without dropping the link", async () => {

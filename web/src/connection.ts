@@ -1,9 +1,12 @@
 // The link to `snakesense run`: GET /api/robot, then the /ws stream, and again after any
 // failure, with backoff (a restarting server is found again by itself). Control commands go
 // over the same socket and resolve with the server's reply. The browser APIs are injected
-// (Deps) so that the logic runs under vitest with fakes.
+// (Deps) so that the logic runs under vitest with fakes. Frames come as binary messages
+// (/ws?encoding=binary, decoded by binary.ts into one reused Frame) or JSON text (?encoding=json,
+// or a server that sends JSON); replies are always JSON text.
 
 import { Backoff } from "./backoff";
+import { BinaryFrameDecoder } from "./binary";
 import { parseMessage, parseRobot, ProtocolError, type Frame, type Reply, type RobotInfo } from "./protocol";
 
 export interface SocketLike {
@@ -11,6 +14,7 @@ export interface SocketLike {
   onclose: ((ev: unknown) => void) | null;
   onerror: ((ev: unknown) => void) | null;
   onmessage: ((ev: { data: unknown }) => void) | null;
+  binaryType?: string; // set to "arraybuffer": binary frames arrive as ArrayBuffers
   send(data: string): void;
   close(): void;
 }
@@ -27,7 +31,7 @@ export type LinkState = "connecting" | "live" | "reconnecting" | "unauthorized" 
 export interface Events {
   state(state: LinkState, detail: string): void;
   robot(robot: RobotInfo): void; // after every (re)connect, before its frames
-  frame(frame: Frame): void;
+  frame(frame: Frame): void; // a binary frame is the decoder's one Frame object, rewritten by the next: copy what you keep
   badMessage(error: string): void; // a message that is not API v1: counted, the link stays up
 }
 
@@ -37,6 +41,8 @@ interface Pending {
   timer: unknown;
 }
 
+export const HANDLER_SAMPLES = 4096;
+
 export class Connection {
   robot: RobotInfo | null = null;
   state: LinkState = "connecting";
@@ -45,6 +51,11 @@ export class Connection {
   private retryTimer: unknown = null;
   private stopped = true;
   private readonly pending = new Map<string, Pending[]>();
+  private decoder: BinaryFrameDecoder | null = null;
+  /** Time in the message handler (decode, check, the frame event), ms, of the last HANDLER_SAMPLES
+   * messages: bench/bench_viewer.py reads it (window.snakesenseViewer.perf). */
+  readonly handlerMs = new Float64Array(HANDLER_SAMPLES);
+  handled = 0;
 
   constructor(
     private readonly urls: { robot: string; ws: string },
@@ -118,8 +129,10 @@ export class Connection {
       return;
     }
     this.robot = robot;
+    if (this.decoder === null || this.decoder.modules !== robot.modules) this.decoder = new BinaryFrameDecoder(robot.modules);
     this.events.robot(robot);
     const socket = this.deps.openSocket(this.urls.ws);
+    socket.binaryType = "arraybuffer";
     this.socket = socket;
     socket.onopen = () => {
       if (gen !== this.generation) return;
@@ -128,7 +141,9 @@ export class Connection {
     };
     socket.onmessage = (ev) => {
       if (gen !== this.generation) return;
+      const t0 = performance.now();
       this.onMessage(ev.data, robot.modules);
+      this.handlerMs[this.handled++ % HANDLER_SAMPLES] = performance.now() - t0;
     };
     socket.onerror = () => {}; // always followed by close
     socket.onclose = () => {
@@ -139,8 +154,19 @@ export class Connection {
   }
 
   private onMessage(data: unknown, modules: number): void {
+    if (data instanceof ArrayBuffer) {
+      let frame;
+      try {
+        frame = this.decoder!.decode(data);
+      } catch (e) {
+        this.events.badMessage((e as Error).message);
+        return;
+      }
+      this.events.frame(frame);
+      return;
+    }
     if (typeof data !== "string") {
-      this.events.badMessage("binary message (this viewer reads the JSON text messages)");
+      this.events.badMessage("a message neither text nor an ArrayBuffer");
       return;
     }
     let msg;

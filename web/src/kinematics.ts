@@ -3,7 +3,7 @@
 // d2_j above the centre along Pj's z (docs/conventions.md, "Forward kinematics"). P0 is the
 // origin with identity orientation: the frame's poses are in P0.
 
-import type { Pose } from "./protocol";
+import type { FramePose } from "./protocol";
 import { zAxisFromRpyDeg } from "./pose";
 
 const zAxis = new Float64Array(3); // scratch (single-threaded; never escapes)
@@ -12,7 +12,7 @@ const zAxis = new Float64Array(3); // scratch (single-threaded; never escapes)
  * Joint centres of modules 1..n into out[3*(j-1) ..] (mm, P0 frame).
  * platforms: poses of P1..Pn; d1_mm: per module. Only P0..P(n-1) are needed.
  */
-export function jointCentres(out: Float64Array | Float32Array, platforms: readonly Pose[], d1_mm: readonly number[]): void {
+export function jointCentres(out: Float64Array | Float32Array, platforms: readonly FramePose[], d1_mm: readonly number[]): void {
   const n = d1_mm.length;
   // module 1: P0 is the identity at the origin
   out[0] = 0; out[1] = 0; out[2] = d1_mm[0];
@@ -32,7 +32,7 @@ export function backbonePointCount(modules: number): number {
 }
 
 /** The backbone polyline into out (3 floats per point), from the poses and the joint centres. */
-export function backbonePoints(out: Float32Array | Float64Array, platforms: readonly Pose[], g: Pose, centres: ArrayLike<number>): void {
+export function backbonePoints(out: Float32Array | Float64Array, platforms: readonly FramePose[], g: FramePose, centres: ArrayLike<number>): void {
   const n = platforms.length;
   out[0] = 0; out[1] = 0; out[2] = 0;
   for (let j = 0; j < n; j++) {

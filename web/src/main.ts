@@ -10,7 +10,7 @@ import { GPlot } from "./plot";
 import { parseRobots, sameGeometry, type Frame, type RobotInfo, type RobotsInfo } from "./protocol";
 import { PointRing } from "./ring";
 import { probeRenderer, RobotScene } from "./scene";
-import { apiUrl, tokenFromSearch, wsUrl } from "./urls";
+import { apiUrl, encodingFromSearch, tokenFromSearch, wsUrl } from "./urls";
 
 const PANEL_INTERVAL_MS = 100;
 const PLOT_INTERVAL_MS = 50;
@@ -57,9 +57,13 @@ const trailRing = new PointRing(1024); // >= TRAIL_WINDOW_S at one point per 10 
 const plotRing = new PointRing(2048); // >= PLOT_WINDOW_S at one point per 5 ms
 
 let robot: RobotInfo | null = null;
-let latest: Frame | null = null; // newest frame received
-let shown: Frame | null = null; // frame in the 3D view
-let panelFrame: Frame | null = null; // frame in the panels
+// The newest frame received. A binary frame is the decoder's one object, rewritten in place by the
+// next message: what is shown is told by counting frames received, not by the object.
+let latest: Frame | null = null;
+let received = 0; // frames received (this robot)
+let latestSeq = -1;
+let shown = 0; // `received` when the 3D view was last updated (0: never)
+let panelShown = 0; // ... the panels
 let trailDirty = false; // new G points since the trail was drawn
 let plotDirty = false; // ... since the plot was drawn
 let paused = false;
@@ -83,7 +87,9 @@ const perf = {
 };
 
 const token = tokenFromSearch(location.search);
-const connection = new Connection({ robot: apiUrl(location, "robot", token), ws: wsUrl(location, token) }, browserDeps(), {
+const encoding = encodingFromSearch(location.search);
+document.body.dataset.encoding = encoding;
+const connection = new Connection({ robot: apiUrl(location, "robot", token), ws: wsUrl(location, token, encoding) }, browserDeps(), {
   state: (state, detail) => {
     if (state === "live") perf.connects++;
     panels.setLink(state, detail);
@@ -96,14 +102,18 @@ const connection = new Connection({ robot: apiUrl(location, "robot", token), ws:
     panels.setRobot(r);
     trailRing.clear();
     plotRing.clear();
-    latest = shown = panelFrame = null;
+    latest = null;
+    received = shown = panelShown = 0;
+    latestSeq = -1;
   },
   frame: (f) => {
-    if (latest !== null && f.seq < latest.seq) {
+    if (f.seq < latestSeq) {
       trailRing.clear(); // a new run: the old path is not this one's
       plotRing.clear();
     }
     latest = f;
+    latestSeq = f.seq;
+    received++;
     perf.framesReceived++;
     const p = f.g.xyz_mm;
     if (Number.isFinite(p[0] + p[1] + p[2])) {
@@ -121,6 +131,9 @@ const connection = new Connection({ robot: apiUrl(location, "robot", token), ws:
   badMessage: (e) => panels.badMessage(e),
 });
 
+// the time in the /ws message handler: handlerMs (ring), handled (count); bench/bench_viewer.py
+(window as unknown as { snakesenseViewer: { handler: Connection } }).snakesenseViewer.handler = connection;
+
 let calibrationShown = "";
 const CALIBRATE_S = 3; // the live calibration holds still this long (docs/api.md, "calibrate")
 
@@ -137,7 +150,7 @@ async function send(cmd: { cmd: string; [k: string]: unknown }, timeoutMs?: numb
 }
 
 // an opened table is filled at once, not at the next new frame
-for (const details of document.querySelectorAll("details")) details.addEventListener("toggle", () => (panelFrame = null));
+for (const details of document.querySelectorAll("details")) details.addEventListener("toggle", () => (panelShown = 0));
 panels.pauseButton.addEventListener("click", () => void send({ cmd: paused ? "resume" : "pause" }));
 panels.recordButton.addEventListener("click", () => void send({ cmd: "record", on: !recording }));
 document.getElementById("calibrate")!.addEventListener("click", () => {
@@ -187,9 +200,9 @@ function tick(now: number): void {
   const t0 = performance.now();
   let worked = false;
   if (scene !== null && robot !== null) {
-    if (latest !== null && latest !== shown) {
+    if (latest !== null && received !== shown) {
       scene.update(latest, robot.d1_mm);
-      shown = latest;
+      shown = received;
       worked = true;
     }
     if (trailDirty) scene.updateTrail(trailRing, TRAIL_WINDOW_S);
@@ -197,7 +210,7 @@ function tick(now: number): void {
   trailDirty = false;
   if (scene?.render()) worked = true;
   if (scene !== null && !viewStatus.hidden && scene.showsRobot) setViewStatus(null);
-  if (worked && shown !== null) perf.workMs[perf.workCount++ % PERF_SAMPLES] = performance.now() - t0;
+  if (worked && shown !== 0) perf.workMs[perf.workCount++ % PERF_SAMPLES] = performance.now() - t0;
   if (plotDirty && now - lastPlot >= PLOT_INTERVAL_MS) {
     plot.draw(plotRing);
     lastPlot = now;
@@ -205,8 +218,8 @@ function tick(now: number): void {
   }
   if (now - lastPanels >= PANEL_INTERVAL_MS) {
     lastPanels = now;
-    if (latest !== null && latest !== panelFrame) {
-      panelFrame = latest;
+    if (latest !== null && received !== panelShown) {
+      panelShown = received;
       const states = panels.update(latest, paused); // also without a 3D view (`scene?.f(g())` would skip g)
       scene?.setPlatformStates(states);
     }

@@ -85,8 +85,8 @@ describe("parseFrame", () => {
     (j.joints_deg as unknown[][])[1] = [null, null];
     (j.sensors as Record<string, unknown>[])[2] = { platform: 2, age_ms: null, status: "missing", twist_deg: null };
     const f = parseFrame(j, 2);
-    expect(f.g.xyz_mm.every(Number.isNaN)).toBe(true);
-    expect(f.joints_deg[1].every(Number.isNaN)).toBe(true);
+    expect(Array.from(f.g.xyz_mm).every(Number.isNaN)).toBe(true);
+    expect(Array.from(f.joints_deg[1]).every(Number.isNaN)).toBe(true);
     expect(f.sensors[2].age_ms).toBeNull();
   });
 

@@ -12,6 +12,18 @@ export interface Pose {
   rpy_deg: Vec3; // roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll)
 }
 
+/** Numbers read by index: an array of a JSON frame, or a view into a binary frame's Float64Array (binary.ts). */
+export interface Numbers {
+  [i: number]: number;
+  readonly length: number;
+}
+
+/** A pose of a frame: 3 + 3 numbers, NaN where the JSON has null. */
+export interface FramePose {
+  xyz_mm: Numbers;
+  rpy_deg: Numbers; // roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll)
+}
+
 export interface SensorInfo {
   platform: number;
   node: number | null;
@@ -62,9 +74,9 @@ export interface Frame {
   t_s: number; // on the source's clock (a replay's timestamps, the machine's monotonic clock live)
   run_s: number | null; // seconds since the run started (null from a server that does not send it)
   seq: number;
-  joints_deg: [number, number][]; // [theta_x, theta_y] per joint 1..n
-  platforms: Pose[]; // P1..Pn
-  g: Pose;
+  joints_deg: Numbers[]; // [theta_x, theta_y] per joint 1..n
+  platforms: FramePose[]; // P1..Pn
+  g: FramePose;
   sensors: SensorHealth[]; // P0..Pn
   chain?: ChainHealth; // with --estimator chain only
   latency_ms: number | null;
@@ -368,7 +380,7 @@ function calibrationIsValid(c: unknown): boolean {
   return c === undefined || (isObj(c) && typeof c.state === "string" && isFiniteNum(c.done_s) && isFiniteNum(c.total_s));
 }
 
-/** One /ws text message: a frame, or the reply to a control command. */
+/** One /ws text message: a frame, or the reply to a control command (binary frames: binary.ts). */
 export function parseMessage(text: string, modules: number): Message {
   let json: unknown;
   try {

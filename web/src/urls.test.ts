@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { apiUrl, tokenFromSearch, wsUrl, type PageLocation } from "./urls";
+import { apiUrl, encodingFromSearch, tokenFromSearch, wsUrl, type PageLocation } from "./urls";
 
 const at = (href: string): PageLocation => {
   const u = new URL(href);
@@ -27,5 +27,13 @@ describe("token and URLs", () => {
     expect(wsUrl(at("http://127.0.0.1:8080/index.html"), null)).toBe("ws://127.0.0.1:8080/ws");
     expect(wsUrl(at("https://lab.example/snake/"), "t")).toBe("wss://lab.example/snake/ws?token=t");
     expect(apiUrl(at("https://lab.example/snake/index.html"), "robot", null)).toBe("https://lab.example/snake/api/robot");
+  });
+
+  it("asks for binary frames unless the page says ?encoding=json", () => {
+    expect(encodingFromSearch("")).toBe("binary");
+    expect(encodingFromSearch("?encoding=json&token=t")).toBe("json");
+    expect(encodingFromSearch("?encoding=xml")).toBe("binary");
+    expect(wsUrl(at("http://127.0.0.1:8080/"), null, "binary")).toBe("ws://127.0.0.1:8080/ws?encoding=binary");
+    expect(wsUrl(at("http://127.0.0.1:8080/"), "a+b", "json")).toBe("ws://127.0.0.1:8080/ws?encoding=json&token=a%2Bb");
   });
 });

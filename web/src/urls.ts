@@ -1,6 +1,7 @@
 // The page's access token and the URLs of the API and the WebSocket.
 // `snakesense run --host ...` prints http://HOST:PORT/?token=...; the page passes the token on
 // to /api (query parameter) and /ws (query parameter: browsers cannot set headers on a WebSocket).
+// The page asks /ws for binary frames unless its URL says ?encoding=json.
 
 export interface PageLocation {
   protocol: string; // "http:" | "https:"
@@ -29,8 +30,15 @@ export function apiUrl(loc: PageLocation, name: string, token: string | null): s
   return withToken(`${loc.protocol}//${loc.host}${baseDir(loc.pathname)}api/${name}`, token);
 }
 
-/** ws(s)://host/.../ws[?token=...]: wss when the page came over https. */
-export function wsUrl(loc: PageLocation, token: string | null): string {
+export type Encoding = "binary" | "json";
+
+/** The /ws frame encoding the page asks for: ?encoding=json in the page URL, else binary (docs/api.md). */
+export function encodingFromSearch(search: string): Encoding {
+  return new URLSearchParams(search).get("encoding") === "json" ? "json" : "binary";
+}
+
+/** ws(s)://host/.../ws[?encoding=...][&token=...]: wss when the page came over https. */
+export function wsUrl(loc: PageLocation, token: string | null, encoding?: Encoding): string {
   const scheme = loc.protocol === "https:" ? "wss:" : "ws:";
-  return withToken(`${scheme}//${loc.host}${baseDir(loc.pathname)}ws`, token);
+  return withToken(`${scheme}//${loc.host}${baseDir(loc.pathname)}ws${encoding ? `?encoding=${encoding}` : ""}`, token);
 }

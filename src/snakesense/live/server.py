@@ -2,9 +2,11 @@
 
 The server runs an asyncio loop (aiohttp) in its own thread, next to the pipeline in the
 main thread. The pipeline hands each Result to ``Server.on_result``; that serialises the
-frame to JSON once, in the pipeline's thread, and passes the bytes to the loop, which sends
-the same bytes to every WebSocket client. A client that cannot keep up gets the newest
-frame when it is ready again: frames in between are dropped (counted), never queued.
+frame to JSON once, in the pipeline's thread (and to the binary frame of io/framebin.py once,
+while a client that asked for it with ``/ws?encoding=binary`` is connected), and passes the
+bytes to the loop, which sends the same bytes to every WebSocket client of that encoding. A
+client that cannot keep up gets the newest frame when it is ready again: frames in between are
+dropped (counted), never queued.
 
 Security: on a loopback bind (127.0.0.0/8, ::1, localhost) no token is needed, but the
 Host header must name a loopback address (no DNS rebinding). On any other bind, or when a
@@ -30,6 +32,7 @@ from urllib.parse import urlsplit
 
 from aiohttp import WSCloseCode, WSMsgType, web
 
+from ..io.framebin import FrameBinaryEncoder, binary_from_json, paused_binary
 from ..io.framejson import FrameEncoder, encode_frame, frame_message, paused_copy  # noqa: F401 - the API's frame
 from ..model import Robot
 from .pipeline import Result, Window
@@ -37,6 +40,7 @@ from .pipeline import Result, Window
 API_VERSION = 1
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 COMMANDS = ("pause", "resume", "record", "calibrate", "view")
+ENCODINGS = ("json", "binary")  # of /ws frames: ?encoding=, JSON text messages by default
 SELECT_TIMEOUT_S = 10.0  # view: asking the other robot for its description, on Zenoh
 CONTROL_TIMEOUT_S = 5.0  # a calibration is given its seconds on top of this
 MAX_QUEUED_REPLIES = 64  # a client that sends commands and reads no replies is disconnected
@@ -100,16 +104,18 @@ def _host_name(host_header: str) -> str:
 
 @dataclass(slots=True)
 class _Item:
-    data: bytes         # the JSON bytes sent to every client
+    data: bytes         # the JSON bytes sent to every JSON client (and /api/frame)
     latency_ms: float   # arrival -> result ready
     ready_s: float      # time.monotonic() at result ready
+    binary: bytes | None = None  # the binary frame sent to every binary client (made once, when one is connected)
 
 
 class _Client:
     """One WebSocket: the newest frame not sent yet (one slot) and its replies (a short queue)."""
 
-    def __init__(self, ws: web.WebSocketResponse):
+    def __init__(self, ws: web.WebSocketResponse, binary: bool = False):
         self.ws = ws
+        self.binary = binary  # ?encoding=binary
         self.item: _Item | None = None
         self.replies: list[bytes] = []
         self.wake = asyncio.Event()
@@ -164,9 +170,13 @@ class Server:
         self.frames_published = 0
         self.frames_sent = 0
         self.frames_dropped = 0  # to slow clients, all clients together
+        self.frames_superseded = 0  # handed over by the pipeline while the loop had not taken the one before
         self._description_args = (rate_hz, max_age_ms)
         self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
         self._encoder = FrameEncoder(robot.modules)
+        self._binary_encoder = FrameBinaryEncoder(robot.modules)  # the pipeline's (or view's) thread
+        self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)  # the loop's: frames made before a client asked
+        self._binary_clients = 0
         self._cookie = f"snakesense-token-{port}"
         self._clients: set[_Client] = set()
         self._latest: _Item | None = None
@@ -264,11 +274,14 @@ class Server:
         self._description_args = (rate_hz, max_age_ms)
         self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
         self._encoder = FrameEncoder(robot.modules)
+        self._binary_encoder = FrameBinaryEncoder(robot.modules)
+        self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)
         loop = self._loop
         if loop is not None:
             def forget() -> None:
                 self._pending = self._latest = None
                 clients, self._clients = self._clients, set()  # no frame of the new robot to a page of the old
+                self._binary_clients = 0
                 for client in clients:
                     loop.call_later(0.2, lambda ws=client.ws: asyncio.ensure_future(  # after the command's reply
                         ws.close(code=WSCloseCode.SERVICE_RESTART, message=b"another robot")))
@@ -276,16 +289,23 @@ class Server:
             loop.call_soon_threadsafe(forget)
 
     def on_result(self, result: Result) -> None:
-        """Serialise the frame once and hand it to the loop (at most one wake-up pending)."""
+        """Serialise the frame once (JSON; binary too while a binary client is connected) and hand it to
+        the loop (at most one wake-up pending)."""
         if self._loop is not None:
-            self.on_frame_json(self._encoder.encode(result), result.latency_ms, result.ready_s)
+            binary = self._binary_encoder.encode(result) if self._binary_clients else None
+            self.on_frame_json(self._encoder.encode(result), result.latency_ms, result.ready_s, binary)
 
-    def on_frame_json(self, data: bytes, latency_ms: float, ready_s: float) -> None:
-        """Show a frame document already encoded (another process's, received by ``snakesense view``)."""
+    def on_frame_json(self, data: bytes, latency_ms: float, ready_s: float, binary: bytes | None = None) -> None:
+        """Show a frame document already encoded (another process's, received by ``snakesense view``);
+        ``binary``: its binary frame, made here from the JSON when a binary client wants it and none is given."""
         loop = self._loop
         if loop is None:
             return
-        self._pending = _Item(data, latency_ms, ready_s)
+        if binary is None and self._binary_clients:
+            binary = binary_from_json(self._binary_encoder, data)
+        if self._pending is not None:
+            self.frames_superseded += 1
+        self._pending = _Item(data, latency_ms, ready_s, binary)
         if not self._wake_scheduled:
             self._wake_scheduled = True
             try:
@@ -389,10 +409,12 @@ class Server:
         doc: dict[str, Any] = {
             "api_version": API_VERSION,
             "clients": len(self._clients),
+            "binary_clients": self._binary_clients,
             "paused": self.paused,
             "frames_published": self.frames_published,
             "frames_sent": self.frames_sent,
             "frames_dropped": self.frames_dropped + sum(c.dropped for c in self._clients),
+            "frames_superseded": self.frames_superseded,
             "send_latency_ms": {"p50": _finite_or_none(p50), "p99": _finite_or_none(p99),
                                 "samples": self.send_latency_ms.count},
         }
@@ -418,10 +440,14 @@ class Server:
                                     f"{request.headers.get('Host', '')!r}", True)
         elif origin == "null":
             return _refuse(403, "origin 'null' is not allowed", True)
+        encoding = request.query.get("encoding", "json")
+        if encoding not in ENCODINGS:
+            return _refuse(400, f"encoding {encoding!r}: expected one of {', '.join(ENCODINGS)}", True)
         ws = web.WebSocketResponse(compress=False, heartbeat=20.0, max_msg_size=1 << 16)
         await ws.prepare(request)
-        client = _Client(ws)
+        client = _Client(ws, binary=encoding == "binary")
         self._clients.add(client)
+        self._binary_clients += client.binary
         sender = asyncio.get_running_loop().create_task(self._send_loop(client))
         if self._latest is not None:
             client.offer(self._latest)
@@ -435,6 +461,8 @@ class Server:
                     await ws.close(code=WSCloseCode.POLICY_VIOLATION, message=b"replies not read")
                     break
         finally:
+            if client in self._clients:
+                self._binary_clients -= client.binary
             self._clients.discard(client)
             self.frames_dropped += client.dropped
             sender.cancel()
@@ -451,7 +479,12 @@ class Server:
                 item, client.item = client.item, None
                 if item is None:
                     continue
-                await ws.send_frame(item.data, WSMsgType.TEXT)
+                if client.binary:
+                    if item.binary is None:  # made before any client asked: once per item, here
+                        item.binary = binary_from_json(self._loop_binary_encoder, item.data)
+                    await ws.send_frame(item.binary, WSMsgType.BINARY)
+                else:
+                    await ws.send_frame(item.data, WSMsgType.TEXT)
                 self.send_latency_ms.add(item.latency_ms + (time.monotonic() - item.ready_s) * 1000.0)
                 client.sent += 1
                 self.frames_sent += 1
@@ -513,7 +546,9 @@ class Server:
             return
         self.paused = paused
         if paused and self._latest is not None:  # everyone sees the frozen frame, marked paused
-            self._latest = _Item(paused_copy(self._latest.data), self._latest.latency_ms, self._latest.ready_s)
+            latest = self._latest
+            self._latest = _Item(paused_copy(latest.data), latest.latency_ms, latest.ready_s,
+                                 None if latest.binary is None else paused_binary(latest.binary))
             for client in self._clients:
                 client.offer(self._latest)
 
