@@ -29,7 +29,6 @@ import argparse
 import json
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -38,13 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from common import cpu_model, viewer_url  # bench/common.py, beside this file
+from common import REPO, WEB, cpu_model, viewer_missing, viewer_url  # bench/common.py, beside this file
 
-REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
-WEB = REPO / "web"
 WATCH = WEB / "e2e" / "watch.mjs"
-CHROMIUM = Path(os.environ.get("SNAKESENSE_CHROMIUM", "/usr/bin/chromium"))
 RATE_HZ = 100.0
 TARGET_HZ = 99.0
 SOURCES = {"ahead": None, "in read": 0.0}   # SimSource ahead_s: default (the thread) or 0
@@ -191,10 +187,11 @@ def main() -> int:
     loads = ["idle", "1 core busy"]
     viewer_note = ""
     if not args.no_viewer:
-        if CHROMIUM.exists() and shutil.which("node") and (WEB / "node_modules" / "playwright-core").is_dir():
+        missing = viewer_missing()
+        if missing is None:
             loads.append("1 core busy + viewer")
         else:
-            viewer_note = f" (no viewer scenario: needs {CHROMIUM}, node and web/node_modules)"
+            viewer_note = f" (no viewer scenario: {missing})"
     results = []
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench-demo-") as tmp_name:

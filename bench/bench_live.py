@@ -21,7 +21,9 @@ Scenarios: "csv": an angles CSV at 100 Hz (all 21 sensors in each row: the sampl
 the pipeline's ticks, so the latency is the pipeline's own); "can": a candump log of the
 simulated WT901 network (snakesense.sim: random phase per sensor, 0.1 ms sample jitter,
 1.2 ms latency with 0.2 ms jitter), so the newest sample arrives at any time before a tick
-and the wait for the tick is part of the latency; "csv+record": the csv run with --record;
+and the wait for the tick is part of the latency; "csv binary", "can binary": those runs with
+the client on /ws?encoding=binary (the viewer's frames, docs/api.md: the server then encodes each
+frame twice, JSON for /api/frame and the binary frame); "csv+record": the csv run with --record;
 "csv chain", "can chain": those runs with --estimator chain (the chain estimator, its health in
 every frame's JSON), side by side with direct in the same run of this script.
 Targets: arrival -> send p99 <= 2 ms, CPU <= 15 % of one core. Every run is in the table with
@@ -55,8 +57,9 @@ MODULES, RATE_HZ = 20, 100.0
 TARGET_P99_MS, TARGET_CPU = 2.0, 15.0
 
 CLIENT = r"""
-import asyncio, json, sys, time
+import asyncio, json, struct, sys, time
 import aiohttp
+import numpy as np
 
 async def main(url, seconds):
     frames = 0
@@ -68,9 +71,13 @@ async def main(url, seconds):
                     msg = await asyncio.wait_for(ws.receive(), end - time.monotonic())
                 except asyncio.TimeoutError:
                     break
-                if msg.type != aiohttp.WSMsgType.TEXT:
+                if msg.type == aiohttp.WSMsgType.BINARY:  # docs/api.md, "Binary frames": read as typed arrays
+                    n = struct.unpack_from("<H", msg.data, 6)[0]
+                    np.frombuffer(msg.data, "<f8", 10 * n + 7, 40)  # joints, poses, ages, twists
+                elif msg.type == aiohttp.WSMsgType.TEXT:
+                    json.loads(msg.data)
+                else:
                     break
-                json.loads(msg.data)
                 frames += 1
     print(frames, flush=True)
 
@@ -169,14 +176,15 @@ def child(robot_file: str, source: str, seconds: float, warmup: float, out_json:
 # ---- the parent ----
 
 def run_scenario(name: str, robot_file: Path, source: str, seconds: float, warmup: float, tmp: Path,
-                 record: bool = False, estimator: str = "direct") -> dict:
+                 record: bool = False, estimator: str = "direct", encoding: str = "json") -> dict:
     out_json = tmp / f"{name}.json".replace(" ", "-")
     cmd = [sys.executable, __file__, "--child", str(robot_file), source, str(seconds), str(warmup), str(out_json),
            estimator]
     if record:
         cmd.append(str(tmp / f"rec-{name}".replace(" ", "-")))
     server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    client_out = serve_with_client(server, lambda url: [sys.executable, "-c", CLIENT, url + "ws", str(warmup + seconds + 30)],
+    client_out = serve_with_client(server, lambda url: [sys.executable, "-c", CLIENT, url + f"ws?encoding={encoding}",
+                                                        str(warmup + seconds + 30)],
                                    f"{name}: the server", warmup + seconds + 90, 30)
     doc = json.loads(out_json.read_text())
     doc["client_frames"] = int(client_out.split()[0])
@@ -231,12 +239,15 @@ def main() -> int:
         results = []
         load_before = os.getloadavg()
         csv, log = f"replay:{tmp / 'angles.csv'}", f"replay:{tmp / 'sim.log'}"
-        scenarios = (("csv", csv, False, "direct"), ("can", log, False, "direct"), ("csv+record", csv, True, "direct"),
-                     ("csv chain", csv, False, "chain"), ("can chain", log, False, "chain"))
+        scenarios = (("csv", csv, False, "direct", "json"), ("csv binary", csv, False, "direct", "binary"),
+                     ("can", log, False, "direct", "json"), ("can binary", log, False, "direct", "binary"),
+                     ("csv+record", csv, True, "direct", "json"),
+                     ("csv chain", csv, False, "chain", "json"), ("can chain", log, False, "chain", "json"))
         for repeat in range(1, repeats + 1):
-            for name, source, record, estimator in scenarios:
+            for name, source, record, estimator, encoding in scenarios:
                 print(f"bench_live: {name} #{repeat}: {warmup:g} s warm-up, {seconds:g} s window ...", flush=True)
-                d = run_scenario(f"{name}-{repeat}", robot_file, source, seconds, warmup, tmp, record, estimator)
+                d = run_scenario(f"{name}-{repeat}", robot_file, source, seconds, warmup, tmp, record, estimator,
+                                 encoding)
                 d.update(name=name, repeat=repeat)
                 results.append(d)
         load_after = os.getloadavg()
@@ -250,7 +261,8 @@ def main() -> int:
     lines += ["| " + " | ".join(row(d)) + " |" for d in results]
     lines += ["", f"Targets: arrival -> send p99 <= {TARGET_P99_MS:g} ms, CPU <= {TARGET_CPU:g} % of one core.",
               "csv: samples arrive on the ticks (the pipeline's own latency); can: the simulated network's "
-              "random sensor phases (the wait for the tick included); csv+record: with --record; chain: --estimator chain. "
+              "random sensor phases (the wait for the tick included); binary: the client reads /ws?encoding=binary (the viewer's "
+              "frames: the server encodes both, JSON for /api/frame); csv+record: with --record; chain: --estimator chain. "
               "load avg: the 1-minute load "
               "average at the end of the run (2 cores).", ""]
     lines.append(f"Median over the {repeats} run(s) of each scenario:")

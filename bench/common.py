@@ -6,10 +6,23 @@ import os
 import platform
 import re
 import select
+import shutil
 import subprocess
 import time
 from pathlib import Path
 from typing import Callable
+
+
+REPO = Path(__file__).resolve().parents[1]
+WEB = REPO / "web"
+CHROMIUM = Path(os.environ.get("SNAKESENSE_CHROMIUM", "/usr/bin/chromium"))
+
+
+def viewer_missing() -> str | None:
+    """What a benchmark with the viewer in headless Chromium lacks (None: nothing)."""
+    if CHROMIUM.exists() and shutil.which("node") and (WEB / "node_modules" / "playwright-core").is_dir():
+        return None
+    return f"needs {CHROMIUM}, node and web/node_modules (make web)"
 
 
 def cpu_model() -> str:

@@ -15,7 +15,8 @@ import pytest
 
 from snakesense import Robot, Sensor, Tool
 from snakesense.io.framebin import (BINARY_MAGIC, BINARY_VERSION, BinaryFrameError, BinaryLayout, FrameBinaryEncoder,
-                                    binary_from_json, decode_frame_binary, paused_binary)
+                                    binary_from_json, decode_frame_binary, json_from_binary,
+                                    paused_binary)
 from snakesense.io.framejson import FrameEncoder, paused_copy
 
 from test_server import Frames, get, run_async, same_document, strict_json, wait_until, ws_session
@@ -60,6 +61,7 @@ def test_a_binary_frame_is_the_json_document(robot, heard):
         assert doc["seq"] == result.frame.seq and doc["t_s"] == result.frame.t_s  # exact: float64, no rounding
         assert decode_frame_binary(binary_from_json(FrameBinaryEncoder(3), encoder.encode(result))) == \
             strict_json(encoder.encode(result))  # from another process's JSON: the JSON's very numbers
+        assert json_from_binary(FrameEncoder(3), data) == encoder.encode(result)  # /api/frame's, byte for byte
 
 
 def test_chain_health_calibration_and_flags_in_a_binary_frame(robot):
@@ -76,6 +78,8 @@ def test_chain_health_calibration_and_flags_in_a_binary_frame(robot):
     assert doc["chain"] == {"iterations": 4, "converged": True, "cost": 3.25, "at_limit": 1, "unobservable": [2]}
     assert [s["distrusted"] for s in doc["sensors"]] == [False, False, True, False]
     assert doc["calibration"] == calibration and doc["recording"] and doc["degraded"] and not doc["paused"]
+    assert json_from_binary(FrameEncoder(3), data) == FrameEncoder(3).encode_parts(*args, **kw)
+    assert json_from_binary(FrameEncoder(3), paused_binary(data)) == paused_copy(FrameEncoder(3).encode_parts(*args, **kw))
     paused = decode_frame_binary(paused_binary(data))
     assert paused["paused"] and dict(paused, paused=False) == doc
     assert decode_frame_binary(binary_from_json(FrameBinaryEncoder(3), paused_copy(FrameEncoder(3).encode_parts(
@@ -151,17 +155,31 @@ def test_ws_binary_frames_beside_json_clients(server, robot):
     assert strict_json(get(server.base_url + "api/frame")[2])["paused"] is True  # /api/frame stays JSON
 
 
-def test_ws_binary_client_gets_the_last_frame_made_before_it_came_and_a_bad_encoding_is_refused(server, robot):
+def test_each_encoding_is_made_once_per_frame_when_needed_and_the_other_from_it(server, robot):
     frames = Frames(robot)
-    server.on_result(frames.next())  # no binary client yet: JSON only
-
-    async def first(ws):
-        return await asyncio.wait_for(ws.receive(), 20)
-
+    result = frames.next()
+    server.on_result(result)  # no client: the binary frame only (the cheaper)
     wait_until(lambda: server._latest is not None)
-    msg = run_async(ws_session(server.base_url + "ws?encoding=binary", first))
-    assert msg.type == aiohttp.WSMsgType.BINARY
-    assert same_document(strict_json(server._latest.data), decode_frame_binary(msg.data), 1e-6)
+    assert server._latest.data is None and server._latest.binary is not None
+    assert get(server.base_url + "api/frame")[2] == FrameEncoder(3).encode(result)  # byte for byte, made on request
+
+    async def script():
+        async with aiohttp.ClientSession() as session:
+            async with session.ws_connect(server.base_url + "ws?encoding=json") as wj:
+                await asyncio.wait_for(wj.receive(), 20)  # the latest frame
+                loop = asyncio.get_running_loop()
+                later = frames.next()
+                await loop.run_in_executor(None, server.on_result, later)
+                text = await asyncio.wait_for(wj.receive(), 20)
+                item = server._latest
+                assert item.binary is None and item.data == text.data.encode()  # a JSON client only: JSON only
+                async with session.ws_connect(server.base_url + "ws?encoding=binary") as wb:
+                    first = await asyncio.wait_for(wb.receive(), 20)  # the latest, made from its JSON
+                    return later, text, first
+
+    later, text, first = run_async(script())
+    assert first.type == aiohttp.WSMsgType.BINARY
+    assert decode_frame_binary(first.data) == strict_json(text.data)
     status, _, body = get(server.base_url + "ws?encoding=xml")
     assert status == 400 and "expected one of json, binary" in strict_json(body)["error"]
 

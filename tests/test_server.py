@@ -133,7 +133,7 @@ def test_api_frame_is_503_before_the_first_frame_then_the_latest(server, robot):
     for _ in range(3):
         result = frames.next()
         server.on_result(result)
-    wait_until(lambda: server._latest is not None and strict_json(server._latest.data)["seq"] == 2)
+    wait_until(lambda: server._latest is not None and strict_json(server._json_of(server._latest))["seq"] == 2)
     status, headers, body = get(server.base_url + "api/frame")
     assert status == 200 and headers["Cache-Control"] == "no-store"
     doc = strict_json(body)
@@ -325,7 +325,7 @@ def test_the_same_bytes_go_to_every_client(server, robot):
             return ma.data, mb.data
 
     da, db = run_async(script())
-    assert da == db == server._latest.data.decode()
+    assert da == db == server._json_of(server._latest).decode()
 
 
 # ---- access ----

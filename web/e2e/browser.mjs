@@ -29,13 +29,14 @@ export const CHROMIUM_ARGS = [
 // A browser that cannot start WebGL at all: no GPU and no software rasteriser either.
 export const NO_WEBGL_ARGS = CHROMIUM_ARGS.filter((a) => !/swiftshader/.test(a)).concat(["--disable-software-rasterizer"]);
 
-/** Open a browser context (webgl false: one that cannot start WebGL); close() also deletes its profile. */
-export async function openBrowser({ width = 1400, height = 860, webgl = true } = {}) {
+/** Open a browser context (webgl false: one that cannot start WebGL; extraArgs: more switches); close()
+ * also deletes its profile. */
+export async function openBrowser({ width = 1400, height = 860, webgl = true, extraArgs = [] } = {}) {
   const profile = mkdtempSync(join(tmpdir(), "snakesense-chromium-"));
   const context = await chromium.launchPersistentContext(profile, {
     executablePath: CHROMIUM,
     headless: true,
-    args: webgl ? CHROMIUM_ARGS : NO_WEBGL_ARGS,
+    args: (webgl ? CHROMIUM_ARGS : NO_WEBGL_ARGS).concat(extraArgs),
     viewport: { width, height },
     deviceScaleFactor: 1,
   });
@@ -49,4 +50,19 @@ export async function openBrowser({ width = 1400, height = 860, webgl = true } =
       }
     },
   };
+}
+
+/** Run `body` with an open browser, then close it and print "RESULT " + JSON of `result` (ok: whether
+ * body finished; error: why not) as the last line; the exit status says the same. */
+export async function reportRun(browser, result, body) {
+  try {
+    await body();
+    result.ok = true;
+  } catch (e) {
+    result.error = e.message;
+  } finally {
+    await browser.close();
+    console.log("RESULT " + JSON.stringify(result));
+    process.exitCode = result.ok ? 0 : 1;
+  }
 }

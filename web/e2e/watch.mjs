@@ -11,7 +11,7 @@
 import { mkdirSync } from "node:fs";
 import { dirname } from "node:path";
 import { parseArgs } from "node:util";
-import { openBrowser } from "./browser.mjs";
+import { openBrowser, reportRun } from "./browser.mjs";
 
 const { values: opt } = parseArgs({
   options: {
@@ -23,7 +23,7 @@ const { values: opt } = parseArgs({
 });
 const result = { ok: false };
 const browser = await openBrowser();
-try {
+await reportRun(browser, result, async () => {
   const page = browser.context.pages()[0] ?? (await browser.context.newPage());
   await page.goto(opt.url, { timeout: Number(opt["timeout-s"]) * 1000 });
   await page.waitForFunction(() => document.body.dataset.link === "live", null, { timeout: Number(opt["timeout-s"]) * 1000 });
@@ -41,11 +41,4 @@ try {
     await page.screenshot({ path: opt.screenshot });
     result.screenshot = opt.screenshot;
   }
-  result.ok = true;
-} catch (e) {
-  result.error = e.message;
-} finally {
-  await browser.close();
-  console.log("RESULT " + JSON.stringify(result));
-  process.exitCode = result.ok ? 0 : 1;
-}
+});

@@ -193,6 +193,62 @@ def decode_frame_binary(data: bytes | bytearray | memoryview) -> dict:
     return doc
 
 
+class _BinaryParts:
+    """A binary frame's parts as the encoders take them (views of its bytes, no copies): json_from_binary."""
+
+    def __init__(self, data: memoryview, n: int, flags: int, layout: BinaryLayout):
+        b = n + 1
+        f = np.frombuffer(data, "<f8", layout.floats, HEADER_BYTES)
+        u = np.frombuffer(data, np.uint8, layout.byte_count, layout.bytes_at)
+        self.joint_deg = f[:2 * n].reshape(n, 2)
+        poses = f[2 * n:2 * n + 6 * b].reshape(b, 6)
+        self.xyz_mm, self.rpy_deg = poses[:, :3], poses[:, 3:]
+        self.age_ms, self.twist_deg = f[2 * n + 6 * b:2 * n + 7 * b], f[2 * n + 7 * b:3 * n + 7 * b]
+        status = u[:b]
+        if int(status.max(initial=0)) > 2:
+            raise BinaryFrameError(f"a sensor status code above 2 in {status.tolist()}")
+        self.state = _ALL_OK[b] if not status.any() else tuple(STATUS_NAMES[c] for c in status.tolist())
+        self.health = None
+        if flags & FLAG_CHAIN:
+            k = 3 * n + 7 * b
+            h = self.health = _Health()
+            h.heading_residual_deg = f[k:k + b]
+            h.cost, h.iterations, h.at_limit_count = f[k + b], int(f[k + b + 1]), int(f[k + b + 2])
+            h.distrusted, h.converged, h.unobservable = u[b:2 * b].view(bool), bool(u[2 * b]), u[2 * b + 1:].view(bool)
+
+
+class _Health:
+    """The chain estimator's figures of one frame, as the encoders read them."""
+
+
+class _AllOk(dict):
+    def __missing__(self, b: int) -> tuple:
+        self[b] = ("ok",) * b
+        return self[b]
+
+
+_ALL_OK = _AllOk()
+
+
+def json_from_binary(encoder: Any, data: bytes) -> bytes:
+    """The frame document's JSON bytes (io.framejson.FrameEncoder ``encoder``'s, byte for byte what it
+    writes of the same Result) of a binary frame: the server keeps the binary frame only while no JSON
+    client is connected, and makes /api/frame's document from it on request."""
+    data = memoryview(data).cast("B")
+    magic, version, flags, n, seq, t_s, run_s, latency_ms = _HEADER.unpack_from(data, 0)
+    if magic != BINARY_MAGIC or version != BINARY_VERSION or n != encoder.modules:
+        raise BinaryFrameError(f"not a binary frame of version {BINARY_VERSION} for n = {encoder.modules}")
+    layout = BinaryLayout(n, bool(flags & FLAG_CHAIN))
+    p = _BinaryParts(data, n, flags, layout)
+    calibration = None
+    if flags & FLAG_CALIBRATION:
+        (length,) = struct.unpack_from("<I", data, layout.size)
+        calibration = json.loads(bytes(data[layout.size + 4:layout.size + 4 + length]))
+    out = encoder.encode_parts(t_s, seq, p, p.age_ms, p.state, latency_ms, bool(flags & FLAG_DEGRADED),
+                               bool(flags & FLAG_RECORDING), run_s=run_s, health=p.health, calibration=calibration)
+    return out.replace(b'"paused":false', b'"paused":true', 1) if flags & FLAG_PAUSED else out
+
+
 class _Parts:
     """A frame document's numbers as the encoder's parts (binary_from_json)."""
 
@@ -238,4 +294,4 @@ def binary_from_json(encoder: FrameBinaryEncoder, data: bytes) -> bytes:
 
 
 __all__ = ["BINARY_MAGIC", "BINARY_VERSION", "BinaryFrameError", "BinaryLayout", "FrameBinaryEncoder",
-           "binary_from_json", "decode_frame_binary", "paused_binary"]
+           "binary_from_json", "decode_frame_binary", "json_from_binary", "paused_binary"]

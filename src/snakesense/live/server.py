@@ -2,11 +2,13 @@
 
 The server runs an asyncio loop (aiohttp) in its own thread, next to the pipeline in the
 main thread. The pipeline hands each Result to ``Server.on_result``; that serialises the
-frame to JSON once, in the pipeline's thread (and to the binary frame of io/framebin.py once,
-while a client that asked for it with ``/ws?encoding=binary`` is connected), and passes the
-bytes to the loop, which sends the same bytes to every WebSocket client of that encoding. A
-client that cannot keep up gets the newest frame when it is ready again: frames in between are
-dropped (counted), never queued.
+frame once per encoding in use, in the pipeline's thread: JSON while a JSON client is connected,
+the binary frame of io/framebin.py (``/ws?encoding=binary``, the viewer's) while a binary one is,
+and the binary frame alone when there is none (a few microseconds, against tens for the JSON); it
+passes the bytes to the loop, which sends the same bytes to every WebSocket client of that
+encoding. /api/frame's JSON is made from the binary frame when asked for (byte for byte the JSON
+of the frame), once per frame. A client that cannot keep up gets the newest frame when it is
+ready again: frames in between are dropped (counted), never queued.
 
 Security: on a loopback bind (127.0.0.0/8, ::1, localhost) no token is needed, but the
 Host header must name a loopback address (no DNS rebinding). On any other bind, or when a
@@ -32,7 +34,7 @@ from urllib.parse import urlsplit
 
 from aiohttp import WSCloseCode, WSMsgType, web
 
-from ..io.framebin import FrameBinaryEncoder, binary_from_json, paused_binary
+from ..io.framebin import FrameBinaryEncoder, binary_from_json, json_from_binary, paused_binary
 from ..io.framejson import FrameEncoder, encode_frame, frame_message, paused_copy  # noqa: F401 - the API's frame
 from ..model import Robot
 from .pipeline import Result, Window
@@ -104,10 +106,12 @@ def _host_name(host_header: str) -> str:
 
 @dataclass(slots=True)
 class _Item:
-    data: bytes         # the JSON bytes sent to every JSON client (and /api/frame)
+    """A frame for the clients: its JSON, its binary frame or both (the loop makes the other from one
+    when it is needed, once: Server._json_of, _binary_of)."""
+    data: bytes | None  # the JSON bytes sent to every JSON client (and /api/frame)
     latency_ms: float   # arrival -> result ready
     ready_s: float      # time.monotonic() at result ready
-    binary: bytes | None = None  # the binary frame sent to every binary client (made once, when one is connected)
+    binary: bytes | None = None  # the binary frame sent to every binary client
 
 
 class _Client:
@@ -175,8 +179,9 @@ class Server:
         self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
         self._encoder = FrameEncoder(robot.modules)
         self._binary_encoder = FrameBinaryEncoder(robot.modules)  # the pipeline's (or view's) thread
-        self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)  # the loop's: frames made before a client asked
-        self._binary_clients = 0
+        self._loop_encoder = FrameEncoder(robot.modules)  # the loop's: the other encoding of a frame, when asked
+        self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)
+        self._binary_clients = self._json_clients = 0
         self._cookie = f"snakesense-token-{port}"
         self._clients: set[_Client] = set()
         self._latest: _Item | None = None
@@ -275,13 +280,14 @@ class Server:
         self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
         self._encoder = FrameEncoder(robot.modules)
         self._binary_encoder = FrameBinaryEncoder(robot.modules)
+        self._loop_encoder = FrameEncoder(robot.modules)
         self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)
         loop = self._loop
         if loop is not None:
             def forget() -> None:
                 self._pending = self._latest = None
                 clients, self._clients = self._clients, set()  # no frame of the new robot to a page of the old
-                self._binary_clients = 0
+                self._binary_clients = self._json_clients = 0
                 for client in clients:
                     loop.call_later(0.2, lambda ws=client.ws: asyncio.ensure_future(  # after the command's reply
                         ws.close(code=WSCloseCode.SERVICE_RESTART, message=b"another robot")))
@@ -289,23 +295,27 @@ class Server:
             loop.call_soon_threadsafe(forget)
 
     def on_result(self, result: Result) -> None:
-        """Serialise the frame once (JSON; binary too while a binary client is connected) and hand it to
-        the loop (at most one wake-up pending)."""
+        """Serialise the frame once per encoding in use (module docstring) and hand it to the loop (at
+        most one wake-up pending)."""
         if self._loop is not None:
-            binary = self._binary_encoder.encode(result) if self._binary_clients else None
-            self.on_frame_json(self._encoder.encode(result), result.latency_ms, result.ready_s, binary)
+            data = self._encoder.encode(result) if self._json_clients else None
+            binary = self._binary_encoder.encode(result) if self._binary_clients or data is None else None
+            self._hand_over(_Item(data, result.latency_ms, result.ready_s, binary))
 
-    def on_frame_json(self, data: bytes, latency_ms: float, ready_s: float, binary: bytes | None = None) -> None:
+    def on_frame_json(self, data: bytes, latency_ms: float, ready_s: float) -> None:
         """Show a frame document already encoded (another process's, received by ``snakesense view``);
-        ``binary``: its binary frame, made here from the JSON when a binary client wants it and none is given."""
+        its binary frame is made here while a binary client is connected."""
+        if self._loop is not None:
+            binary = binary_from_json(self._binary_encoder, data) if self._binary_clients else None
+            self._hand_over(_Item(data, latency_ms, ready_s, binary))
+
+    def _hand_over(self, item: _Item) -> None:
         loop = self._loop
         if loop is None:
             return
-        if binary is None and self._binary_clients:
-            binary = binary_from_json(self._binary_encoder, data)
         if self._pending is not None:
             self.frames_superseded += 1
-        self._pending = _Item(data, latency_ms, ready_s, binary)
+        self._pending = item
         if not self._wake_scheduled:
             self._wake_scheduled = True
             try:
@@ -402,7 +412,8 @@ class Server:
         item = self._latest
         if item is None:
             return web.json_response({"error": "no frame yet"}, status=503, headers={"Cache-Control": "no-store"})
-        return web.Response(body=item.data, content_type="application/json", headers={"Cache-Control": "no-store"})
+        return web.Response(body=self._json_of(item), content_type="application/json",
+                            headers={"Cache-Control": "no-store"})
 
     async def _api_status(self, request: web.Request) -> web.Response:
         p50, p99 = self.send_latency_ms.percentiles()
@@ -448,6 +459,7 @@ class Server:
         client = _Client(ws, binary=encoding == "binary")
         self._clients.add(client)
         self._binary_clients += client.binary
+        self._json_clients += not client.binary
         sender = asyncio.get_running_loop().create_task(self._send_loop(client))
         if self._latest is not None:
             client.offer(self._latest)
@@ -463,6 +475,7 @@ class Server:
         finally:
             if client in self._clients:
                 self._binary_clients -= client.binary
+                self._json_clients -= not client.binary
             self._clients.discard(client)
             self.frames_dropped += client.dropped
             sender.cancel()
@@ -480,16 +493,26 @@ class Server:
                 if item is None:
                     continue
                 if client.binary:
-                    if item.binary is None:  # made before any client asked: once per item, here
-                        item.binary = binary_from_json(self._loop_binary_encoder, item.data)
-                    await ws.send_frame(item.binary, WSMsgType.BINARY)
+                    await ws.send_frame(self._binary_of(item), WSMsgType.BINARY)
                 else:
-                    await ws.send_frame(item.data, WSMsgType.TEXT)
+                    await ws.send_frame(self._json_of(item), WSMsgType.TEXT)
                 self.send_latency_ms.add(item.latency_ms + (time.monotonic() - item.ready_s) * 1000.0)
                 client.sent += 1
                 self.frames_sent += 1
         except (ConnectionError, RuntimeError):  # the client went away
             pass
+
+    def _json_of(self, item: _Item) -> bytes:
+        """The item's JSON, made from its binary frame the first time it is asked for (the loop's thread)."""
+        if item.data is None:
+            item.data = json_from_binary(self._loop_encoder, item.binary)
+        return item.data
+
+    def _binary_of(self, item: _Item) -> bytes:
+        """The item's binary frame, made from its JSON the first time (a frame made before the client came)."""
+        if item.binary is None:
+            item.binary = binary_from_json(self._loop_binary_encoder, item.data)
+        return item.binary
 
     async def _command(self, text: str) -> dict:
         try:
@@ -547,8 +570,8 @@ class Server:
         self.paused = paused
         if paused and self._latest is not None:  # everyone sees the frozen frame, marked paused
             latest = self._latest
-            self._latest = _Item(paused_copy(latest.data), latest.latency_ms, latest.ready_s,
-                                 None if latest.binary is None else paused_binary(latest.binary))
+            self._latest = _Item(None if latest.data is None else paused_copy(latest.data), latest.latency_ms,
+                                 latest.ready_s, None if latest.binary is None else paused_binary(latest.binary))
             for client in self._clients:
                 client.offer(self._latest)
 
