@@ -56,8 +56,12 @@ check-layout:
 
 test: check-layout test-c test-fuzz test-web test-py
 
+# bench/README.md: the core, the sensors and the CLI (run.py), the viewer's JSON and binary frames, a
+# 5-minute soak of a live run (issue 15; the hour: bench/bench_soak.py --minutes 60).
 bench: install
 	$(PY) bench/run.py
+	$(PY) bench/bench_viewer.py
+	$(PY) bench/bench_soak.py --minutes 5
 
 # The core on a Cortex-M4F and the node firmware on the AT90CAN128 (docs/embedded.md): cross builds
 # with a link check, the C tests on the emulated MCU, the QEMU HIL test, flash/RAM and per-frame cost

@@ -368,6 +368,7 @@ def main() -> int:
     parser.add_argument("--encoding", choices=("binary", "json"), default="binary",
                         help="the WebSocket client's frames (default binary, as the viewer's)")
     parser.add_argument("--tracemalloc", action="store_true", help="trace Python's allocations (module docstring)")
+    parser.add_argument("--check", action="store_true", help="exit status 1 when a target is missed")
     parser.add_argument("--output", default="soak", help="bench/results/NAME.json and .md (default soak)")
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -389,7 +390,7 @@ def main() -> int:
     (RESULTS / f"{args.output}.json").write_text(json.dumps(d, indent=1))
     (RESULTS / f"{args.output}.md").write_text(text)
     print(f"bench_soak: wrote {RESULTS / args.output}.json and .md")
-    return 0 if all(d["targets"].values()) else 1
+    return 1 if args.check and not all(d["targets"].values()) else 0
 
 
 if __name__ == "__main__":

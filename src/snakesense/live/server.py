@@ -280,11 +280,11 @@ class Server:
         self._robot_json = _encode(robot_description(robot, rate_hz, max_age_ms))
         self._encoder = FrameEncoder(robot.modules)
         self._binary_encoder = FrameBinaryEncoder(robot.modules)
-        self._loop_encoder = FrameEncoder(robot.modules)
-        self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)
         loop = self._loop
         if loop is not None:
             def forget() -> None:
+                self._loop_encoder = FrameEncoder(robot.modules)  # in the loop's thread, which uses them
+                self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)
                 self._pending = self._latest = None
                 clients, self._clients = self._clients, set()  # no frame of the new robot to a page of the old
                 self._binary_clients = self._json_clients = 0
@@ -293,6 +293,9 @@ class Server:
                         ws.close(code=WSCloseCode.SERVICE_RESTART, message=b"another robot")))
 
             loop.call_soon_threadsafe(forget)
+        else:
+            self._loop_encoder = FrameEncoder(robot.modules)
+            self._loop_binary_encoder = FrameBinaryEncoder(robot.modules)
 
     def on_result(self, result: Result) -> None:
         """Serialise the frame once per encoding in use (module docstring) and hand it to the loop (at
