@@ -22,8 +22,8 @@ the pipeline's ticks, so the latency is the pipeline's own); "can": a candump lo
 simulated WT901 network (snakesense.sim: random phase per sensor, 0.1 ms sample jitter,
 1.2 ms latency with 0.2 ms jitter), so the newest sample arrives at any time before a tick
 and the wait for the tick is part of the latency; "csv binary", "can binary": those runs with
-the client on /ws?encoding=binary (the viewer's frames, docs/api.md: the server then encodes each
-frame twice, JSON for /api/frame and the binary frame); "csv+record": the csv run with --record;
+the client on /ws?encoding=binary (the viewer's frames, docs/api.md: the server then encodes the
+binary frame only, not the JSON); "csv+record": the csv run with --record;
 "csv chain", "can chain": those runs with --estimator chain (the chain estimator, its health in
 every frame's JSON), side by side with direct in the same run of this script.
 Targets: arrival -> send p99 <= 2 ms, CPU <= 15 % of one core. Every run is in the table with
@@ -262,7 +262,7 @@ def main() -> int:
     lines += ["", f"Targets: arrival -> send p99 <= {TARGET_P99_MS:g} ms, CPU <= {TARGET_CPU:g} % of one core.",
               "csv: samples arrive on the ticks (the pipeline's own latency); can: the simulated network's "
               "random sensor phases (the wait for the tick included); binary: the client reads /ws?encoding=binary (the viewer's "
-              "frames: the server encodes both, JSON for /api/frame); csv+record: with --record; chain: --estimator chain. "
+              "frames: the server then encodes the binary frame only); csv+record: with --record; chain: --estimator chain. "
               "load avg: the 1-minute load "
               "average at the end of the run (2 cores).", ""]
     lines.append(f"Median over the {repeats} run(s) of each scenario:")
