@@ -37,6 +37,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import socket
 import subprocess
 import sys
@@ -238,7 +239,8 @@ def count_rows(path: Path) -> int:
     return lines - 1
 
 
-def soak(minutes: float, warmup_s: float, interval_s: float, encoding: str, trace: bool, tmp: Path) -> dict:
+def soak(minutes: float, warmup_s: float, interval_s: float, encoding: str, trace: bool, tmp: Path,
+         output: str = "soak") -> dict:
     seconds = minutes * 60.0
     port = free_port()
     conf = REPO / "examples" / "zenoh-loopback.json5"
@@ -253,6 +255,10 @@ def soak(minutes: float, warmup_s: float, interval_s: float, encoding: str, trac
     send = np.fromfile(tmp / "send_ms.f64")
     result = np.fromfile(tmp / "result_ms.f64")
     rows = {name: count_rows(tmp / "rec" / name) for name in ("angles.csv", "shape.csv")}
+    raw = RESULTS / f"{output}-raw"  # the series, for another look (git-ignored like the rest)
+    raw.mkdir(parents=True, exist_ok=True)
+    for name in ("samples.jsonl", "send_ms.f64", "result_ms.f64", "final.json"):
+        shutil.copyfile(tmp / name, raw / name)
     return analyse(minutes, warmup_s, interval_s, encoding, trace, samples, send, result, final, rows,
                    json.loads(client_out.strip().splitlines()[-1]))
 
@@ -285,10 +291,12 @@ def analyse(minutes: float, warmup_s: float, interval_s: float, encoding: str, t
     per_minute = []
     for m0 in np.arange(0.0, end, 60.0):
         sel = (t_send > m0) & (t_send <= m0 + 60.0)
+        sel_result = (t_result > m0) & (t_result <= m0 + 60.0)
         sel_rss = (t > m0) & (t <= m0 + 60.0)
         if sel.any():
             per_minute.append({"minute": int(m0 // 60) + 1, "send_p50_ms": p(send[sel], 50),
                                "send_p99_ms": p(send[sel], 99), "send_max_ms": float(send[sel].max()),
+                               "result_p50_ms": p(result[sel_result], 50), "result_p99_ms": p(result[sel_result], 99),
                                "rss_mb": float(rss_mb[sel_rss].max()) if sel_rss.any() else float("nan"),
                                "load_1min": float(max(s["load_1min"] for s, k in zip(samples, sel_rss) if k))
                                if sel_rss.any() else float("nan")})
@@ -306,7 +314,8 @@ def analyse(minutes: float, warmup_s: float, interval_s: float, encoding: str, t
         "send_ms": {"first": {"p50": p(send[first], 50), "p99": p99_first, "n": int(first.sum())},
                     "last": {"p50": p(send[last], 50), "p99": p99_last, "n": int(last.sum())},
                     "all": {"p50": p(send, 50), "p99": p(send, 99), "max": float(send.max()) if len(send) else None}},
-        "result_ms": {"first": {"p99": p(result[first_r], 99)}, "last": {"p99": p(result[last_r], 99)},
+        "result_ms": {"first": {"p50": p(result[first_r], 50), "p99": p(result[first_r], 99)},
+                      "last": {"p50": p(result[last_r], 50), "p99": p(result[last_r], 99)},
                       "all": {"p50": p(result, 50), "p99": p(result, 99)}},
         "drift": drift,
         "load_1min": {"min": min(s["load_1min"] for s in samples), "max": max(s["load_1min"] for s in samples),
@@ -344,15 +353,20 @@ def render(d: dict, meta: dict) -> str:
         f"| arrival -> WebSocket p99, last window within {100 * TARGET_DRIFT:g} % of the first | first "
         f"{s['first']['p99']:.3f} ms, last {s['last']['p99']:.3f} ms ({100 * d['drift']:+.1f} %) | "
         f"{ok(tg['latency_drift'])} |", "",
+        f"p50 of the first and last windows: arrival -> send {s['first']['p50']:.3f} and {s['last']['p50']:.3f} ms, "
+        f"arrival -> result {d['result_ms']['first']['p50']:.3f} and {d['result_ms']['last']['p50']:.3f} ms "
+        f"(p99 {d['result_ms']['first']['p99']:.3f} and {d['result_ms']['last']['p99']:.3f} ms).", "",
         f"Windows: {windows}. Whole run: arrival -> send p50 {s['all']['p50']:.3f} ms, p99 {s['all']['p99']:.3f} ms, "
         f"max {s['all']['max']:.2f} ms; arrival -> result p50 {d['result_ms']['all']['p50']:.3f} ms, p99 "
         f"{d['result_ms']['all']['p99']:.3f} ms. Overruns {d['overruns']}, ticks skipped {d['skipped']}, "
         f"degraded frames {d['degraded']}. WebSocket: {d['sent']} sent, {d['dropped']} dropped to a slow client; "
         f"the client got {d['client']['ws']} ({d['client']['ws_gaps']} gaps in seq), the Zenoh subscriber "
         f"{d['client']['zenoh']}.", "",
-        "| minute | send p50 ms | p99 ms | max ms | RSS MB | load |", "|---|---|---|---|---|---|"]
+        "| minute | arrival -> send p50 ms | p99 ms | max ms | arrival -> result p50 ms | p99 ms | RSS MB | load |",
+        "|---|---|---|---|---|---|---|---|"]
     lines += [f"| {m['minute']} | {m['send_p50_ms']:.3f} | {m['send_p99_ms']:.3f} | {m['send_max_ms']:.2f} | "
-              f"{m['rss_mb']:.1f} | {m['load_1min']:.2f} |" for m in d["per_minute"]]
+              f"{m['result_p50_ms']:.3f} | {m['result_p99_ms']:.3f} | {m['rss_mb']:.1f} | {m['load_1min']:.2f} |"
+              for m in d["per_minute"]]
     if d["tracemalloc_top"]:
         lines += ["", "tracemalloc, end minus end of warm-up (largest growths):", "",
                   "| where | KB | blocks |", "|---|---|---|"]
@@ -380,7 +394,7 @@ def main() -> int:
     print(f"bench_soak: {warmup:g} s warm-up and {args.minutes:g} minutes of n = {MODULES} at {RATE_HZ:g} Hz ...",
           flush=True)
     with tempfile.TemporaryDirectory(prefix="bench-soak-") as tmp:
-        d = soak(args.minutes, warmup, args.interval, args.encoding, args.tracemalloc, Path(tmp))
+        d = soak(args.minutes, warmup, args.interval, args.encoding, args.tracemalloc, Path(tmp), args.output)
     meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "cpu": cpu_model(), "cores": os.cpu_count(),
             "python": platform.python_version(), "system": f"{platform.system()} {platform.release()}"}
     d["machine"] = meta
