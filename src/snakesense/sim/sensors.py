@@ -225,27 +225,31 @@ def profile_from_dict(data: dict[str, Any], source: str = "(profile)", base: Sen
     return replace(base, **changes)
 
 
+def read_profile_toml(path: str | Path, source: str, kind: str, error: type[ValueError]) -> dict[str, Any]:
+    """The parsed TOML of a simulator profile (sensor or tracker); ``error`` naming ``source`` and
+    ``kind`` (e.g. "sensor profile") when it is missing, unreadable or not TOML."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{source}: {kind} not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(f"{source}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{source}: not valid TOML: {e}") from None
+
+
 def load_profile(path: str | Path | None = None) -> SensorProfile:
     """Read a TOML sensor profile; None: the shipped WT901 defaults. Keys a file leaves out keep
     the defaults. Errors (ProfileError) name the file and the key."""
     if path is None:
-        ref = default_profile_path()
-        text, source = ref.read_text(encoding="utf-8"), "wt901_profile.toml (default)"
-        base = SensorProfile()
-    else:
-        source = str(path)
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ProfileError(f"{source}: sensor profile not found") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise ProfileError(f"{source}: cannot read: {getattr(e, 'strerror', None) or e}") from None
-        base = load_profile(None)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ProfileError(f"{source}: not valid TOML: {e}") from None
-    return profile_from_dict(data, source, base)
+        source = "wt901_profile.toml (default)"
+        data = read_profile_toml(default_profile_path(), source, "sensor profile", ProfileError)
+        return profile_from_dict(data, source, SensorProfile())
+    source = str(path)
+    data = read_profile_toml(path, source, "sensor profile", ProfileError)
+    return profile_from_dict(data, source, load_profile(None))
 
 
 def _as_profile(profile: SensorProfile | str | Path | None) -> SensorProfile:

@@ -15,7 +15,6 @@ stamps each record ``latency_ms`` late on a clock ``clock_offset_s`` ahead that 
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ import numpy as np
 from ..io.atomic import atomic_output
 from ..io.tracker import MM_PER_UNIT, PATRIOT_UNITS, TrackerFileError, read_registration, write_patriot
 from ..model.rotations import euler_deg_from_matrix, matrix_from_euler_deg
+from .sensors import read_profile_toml
 
 _NUMBERS = {"rate_hz": "positive", "position_noise_mm": "nonneg", "angle_noise_deg": "nonneg", "latency_ms": "any",
             "clock_offset_s": "any", "clock_drift_ppm": "any"}
@@ -66,21 +66,12 @@ def load_tracker_profile(path: str | Path | None = None) -> TrackerModel:
     """A TrackerModel from a TOML profile; None: the shipped Patriot defaults. Keys a file leaves
     out keep the defaults; errors (TrackerProfileError) name the file and key."""
     if path is None:
-        text, source, base = default_tracker_profile_path().read_text(encoding="utf-8"), "patriot_profile.toml", None
-    else:
-        source = str(path)
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise TrackerProfileError(f"{source}: tracker profile not found") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise TrackerProfileError(f"{source}: cannot read: {getattr(e, 'strerror', None) or e}") from None
-        base = load_tracker_profile(None)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise TrackerProfileError(f"{source}: not valid TOML: {e}") from None
-    return _model_from_dict(data, source, base or TrackerModel())
+        source = "patriot_profile.toml"
+        data = read_profile_toml(default_tracker_profile_path(), source, "tracker profile", TrackerProfileError)
+        return _model_from_dict(data, source, TrackerModel())
+    source = str(path)
+    data = read_profile_toml(path, source, "tracker profile", TrackerProfileError)
+    return _model_from_dict(data, source, load_tracker_profile(None))
 
 
 def _model_from_dict(data: dict, source: str, base: TrackerModel) -> TrackerModel:
