@@ -88,6 +88,15 @@ struct ShapeBuffer {
     ShapeBuffer(size_t modules_, long frames_)
         : modules(modules_), frames(frames_ < 0 ? 1 : (size_t)frames_), single(frames_ < 0),
           data(frames * (3 * modules + 15 * (modules + 1))) {}
+    // ValueError unless this buffer is robot.empty_shape(...) for `frames` frames of a `modules` robot
+    void check(size_t modules_, size_t frames_, bool single_) const {
+        if (modules != modules_)
+            throw nb::value_error(("out was made for a robot with " + std::to_string(modules) +
+                                   " modules; this robot has " + std::to_string(modules_)).c_str());
+        if (frames != frames_ || single != single_)
+            throw nb::value_error(("out must be robot.empty_shape(" + (single_ ? std::string() : std::to_string(frames_)) +
+                                   ") for this input").c_str());
+    }
 };
 
 struct Kinematics {
@@ -186,12 +195,7 @@ struct Kinematics {
     void run(Input kind, const InArray &in, ShapeBuffer &out, int threads) const {
         const size_t frames = frames_of(kind, in);
         const bool single = in.ndim() == frame_dims(kind).ndim;
-        if (out.modules != n())
-            throw nb::value_error(("out was made for a robot with " + std::to_string(out.modules) +
-                                   " modules; this robot has " + std::to_string(n())).c_str());
-        if (out.frames != frames || out.single != single)
-            throw nb::value_error(("out must be robot.empty_shape(" + (single ? std::string() : std::to_string(frames)) +
-                                   ") for this input").c_str());
+        out.check(n(), frames, single);
         if (frames == 0) return;
         const size_t n = this->n(), b = n + 1;
         double *base = out.data.data();
@@ -336,12 +340,7 @@ struct ChainEstimator {
         const size_t frames = kin.frames_of(kind, in);
         const bool single = in.ndim() == kin.frame_dims(kind).ndim;
         ChainHealthBuffer *health = health_obj.is_none() ? nullptr : nb::cast<ChainHealthBuffer *>(health_obj);
-        if (out.modules != n())
-            throw nb::value_error(("out was made for a robot with " + std::to_string(out.modules) +
-                                   " modules; this robot has " + std::to_string(n())).c_str());
-        if (out.frames != frames || out.single != single)
-            throw nb::value_error(("out must be robot.empty_shape(" + (single ? std::string() : std::to_string(frames)) +
-                                   ") for this input").c_str());
+        out.check(n(), frames, single);
         if (health != nullptr && (health->modules != n() || health->frames != frames || health->single != single))
             throw nb::value_error(("health must be ChainHealthBuffer(" + std::to_string(n()) + ", " +
                                    (single ? std::string("-1") : std::to_string(frames)) + ") for this input").c_str());
