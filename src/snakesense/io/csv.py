@@ -221,7 +221,7 @@ class AnglesReader:
                                                              lines, rows, line)
                 rows += added
                 if error is not None:
-                    if self.allow_cut and final and not any(c in data[start:] for c in (b"\n", b"\r")):
+                    if self.allow_cut and final and data.find(b"\n", start) < 0 and data.find(b"\r", start) < 0:
                         self.truncated = 1  # the file ends inside its last row: a cut, not a bad row
                         start = len(data)
                         break
