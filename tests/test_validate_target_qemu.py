@@ -186,7 +186,9 @@ def test_qemu_dying_mid_run_is_an_error_and_leaves_the_previous_report(paper_rec
     rec = n20_recording
     assert hil(N20_ROBOT, rec / "angles.csv", report, "--target", "qemu") == 2
     err = capsys.readouterr().err
-    assert "--target qemu: after " in err and " of 999 frames: QEMU exited before replying" in err
+    # killed between frames or while a frame is sent: either way the message says after how many and why
+    assert "--target qemu: after " in err
+    assert re.search(r" of 999 frames: QEMU exited (before replying|while sending)", err), err
     assert (report / "report.json").read_bytes() == before  # as it was
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bin", "r"]  # no temporary directory left
 
