@@ -109,8 +109,10 @@ def test_record_mcap_then_run_equals_the_original(tmp_path):
     snakesense("convert", tmp_path / "cap.mcap", "--robot", ROBOT, "-o", tmp_path / "angles.csv", "--quiet")
     converted = np.loadtxt(tmp_path / "angles.csv", delimiter=",", skiprows=1)
     original = np.loadtxt(short, delimiter=",", skiprows=1)
-    assert converted.shape == original.shape == (200, 16)  # a frame for every row, assembled at 100 Hz
-    np.testing.assert_allclose(converted, original, rtol=0, atol=5e-7)
+    # a frame for every row, assembled at 100 Hz (the input has no age columns: each sample's age is 0 there)
+    assert converted.shape == (200, 21) and original.shape == (200, 16)
+    np.testing.assert_allclose(converted[:, :16], original, rtol=0, atol=5e-7)
+    np.testing.assert_array_equal(converted[:, 16:], 0.0)
 
 
 def test_tf_is_foxglove_frame_transforms_and_composes_to_the_shape(angles_mcap, robot, motion):
@@ -328,7 +330,8 @@ def test_simulate_writes_angles_as_parquet_and_mcap(tmp_path, robot):
     assert table.column_names == (tmp_path / "angles.csv").read_text().splitlines()[0].split(",")
     np.testing.assert_allclose(values, text, atol=5e-7 + 1e-12, rtol=0)  # the CSV's rows, not rounded
     batches = list(mcap_sample_batches(tmp_path / "angles.mcap"))
-    assert np.array_equal([[r[3] for r in b.records] for b in batches], values[:, 1:].reshape(len(values), -1, 3))
+    euler = values[:, 1:1 + 3 * robot.sensor_count].reshape(len(values), -1, 3)  # the age columns after them
+    assert np.array_equal([[r[3] for r in b.records] for b in batches], euler)
     assert [b.records[0][0] for b in batches] == values[:, 0].tolist()
     assert len(list(mcap_frames(tmp_path / "angles.mcap"))) == len(values)
 

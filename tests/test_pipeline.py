@@ -408,7 +408,7 @@ def wait_for_line(proc, text, timeout_s=WAIT_S):
 def check_record_files(directory, robot):
     """Every row of both files has the full column count and a status; both are readable; returns the row count."""
     counts = []
-    for name, columns in (("angles.csv", angles_header(robot)), ("shape.csv", shape_columns(robot))):
+    for name, columns in (("angles.csv", angles_header(robot, ages=True)), ("shape.csv", shape_columns(robot))):
         text = (directory / name).read_text()
         assert text.endswith("\n")
         lines = text.splitlines()

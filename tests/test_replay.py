@@ -152,7 +152,7 @@ def test_record_then_convert_gives_the_sent_angles_within_the_int16_quantum(capt
     assert rc == 0, stderr
     robot = Robot.from_toml(robot_file)
     with open(out) as f:
-        assert f.readline().strip().split(",") == angles_header(robot)
+        assert f.readline().strip().split(",") == angles_header(robot, ages=True)
     with read_angles(out, robot) as reader:
         chunks = list(reader)
     t_s = np.concatenate([c.t_s for c in chunks])

@@ -77,11 +77,11 @@ def test_angles_and_truth_files_share_their_times_at_the_rate_asked(robot_file, 
     assert "4 sensors" in summary and str(angles) in summary and str(truth) in summary
     ha, a = read_csv(angles)
     ht, t = read_csv(truth)
-    assert ha == angles_header(robot) and ht == shape_columns(robot)
+    assert ha == angles_header(robot, ages=True) and ht == shape_columns(robot)
     assert len(a) == len(t) and abs(len(a) - 4 * 50) <= 1
     assert np.array_equal(a[:, 0], t[:, 0])
     assert np.allclose(np.diff(a[:, 0]), 1 / 50, atol=2e-6)  # t_s has 6 decimals
-    raw = a[:, 1:] / DEG_PER_LSB  # the WT901's int16 words, written with 6 decimals
+    raw = a[:, 1:1 + 3 * robot.sensor_count] / DEG_PER_LSB  # the WT901's int16 words, written with 6 decimals
     assert np.abs(raw - np.rint(raw)).max() < 1e-3
     assert np.abs(t[:, 1:7]).max() <= robot.joint_limit_deg
     assert np.ptp(t[:, 1:7], axis=0).min() > 1.0  # the joints move
@@ -173,9 +173,11 @@ def test_ideal_sensors_give_the_truth_to_the_csv_precision(robot_file, robot, tm
 def test_the_files_are_what_the_simulation_api_gives(robot_file, robot, tmp_path):
     angles, truth = run_simulate(robot_file, tmp_path, "--seconds", "2", "--seed", "9", "--rate", "40")
     sim = simulate(robot, seconds=2, seed=9)
-    t_s, euler = sim.angles_table(40)
+    t_s, euler, age_ms = (np.concatenate(c) for c in zip(*sim.angle_chunks_with_ages(40)))
     _, a = read_csv(angles)
-    assert np.abs(a[:, 0] - t_s).max() < 1e-6 and np.abs(a[:, 1:] - euler.reshape(len(t_s), -1)).max() < 1e-6
+    k = 1 + euler[0].size
+    assert np.abs(a[:, 0] - t_s).max() < 1e-6 and np.abs(a[:, 1:k] - euler.reshape(len(t_s), -1)).max() < 1e-6
+    assert np.abs(a[:, k:] - age_ms).max() < 1e-6
     _, t = read_csv(truth)
     assert np.abs(t[:, 1:7] - sim.motion.joint_deg(t_s).reshape(len(t_s), -1)).max() < 1e-6
 
@@ -264,7 +266,8 @@ def test_angles_rows_are_what_convert_builds_from_the_same_samples(robot_file, r
     ha, a = read_csv(angles)
     hc, c = read_csv(converted)
     assert ha == hc and a.shape == c.shape and len(a) > 390
-    assert np.abs(a - c).max() < 2e-6  # the log keeps times to 1 us
+    k = len(ha) - robot.sensor_count  # the age columns last: ms, from times the log keeps to 1 us
+    assert np.abs(a[:, :k] - c[:, :k]).max() < 2e-6 and np.abs(a[:, k:] - c[:, k:]).max() < 2e-3
 
 
 # ---- CAN logs: -o capture.blf (.log, .asc, .trc) ----
@@ -311,7 +314,8 @@ def test_a_can_log_converts_to_the_angles_csv_of_the_same_simulation(robot_file,
     hc, c = read_csv(converted)
     ht, t = read_csv(truth)
     assert ha == hc and a.shape == c.shape and len(a) > 290
-    assert np.abs(a - c).max() < 1.1e-6
+    k = len(ha) - sum(h.endswith("_age_ms") for h in ha)  # the age columns last: ms, from times kept to 1 us
+    assert np.abs(a[:, :k] - c[:, :k]).max() < 1.1e-6 and np.abs(a[:, k:] - c[:, k:]).max() < 2e-3
     assert np.array_equal(np.round(c[:, 0], 6), np.round(t[:, 0], 6))
 
 

@@ -4,7 +4,9 @@ ANGLES.csv, read in chunks by ``read_angles``: a header line, then one row per f
 Columns ``t_s`` and, for every sensor i = 0..n (sensor i on platform Pi), either the WT901
 Euler angles ``si_roll_deg, si_pitch_deg, si_yaw_deg`` or, when those are absent, the unit
 quaternion ``si_qw, si_qx, si_qy, si_qz``. Columns may come in any order; other columns are
-ignored. Plain CSV: comma separated, no quoted fields; blank lines are skipped. Every cell
+ignored. Optional, for every sensor or none: ``si_age_ms``, the time from the arrival of the
+sensor's latest sample to the row's time (milliseconds; written by ``simulate``, read by
+``shape --interpolate``: docs/timing.md). Plain CSV: comma separated, no quoted fields; blank lines are skipped. Every cell
 must hold a finite number and every row as many cells as the header; the first bad cell is
 reported as ``FILE:LINE: column 'NAME' (column C): ...`` (LINE 1 is the header, C from 1).
 
@@ -29,7 +31,8 @@ from ..model import Robot, Shape
 
 EULER_SUFFIXES = ("roll_deg", "pitch_deg", "yaw_deg")
 QUATERNION_SUFFIXES = ("qw", "qx", "qy", "qz")
-_SENSOR_SUFFIXES = EULER_SUFFIXES + QUATERNION_SUFFIXES
+AGE_SUFFIX = "age_ms"
+_SENSOR_SUFFIXES = EULER_SUFFIXES + QUATERNION_SUFFIXES + (AGE_SUFFIX,)
 
 
 _BLOCK_BYTES = 1 << 22  # ANGLES.csv is read this much at a time
@@ -49,9 +52,15 @@ def quaternion_columns(robot: Robot) -> list[str]:
     return [f"s{i}_{s}" for i in range(robot.sensor_count) for s in QUATERNION_SUFFIXES]
 
 
-def angles_header(robot: Robot) -> list[str]:
-    """The ANGLES.csv header of a robot with Euler columns: t_s, s0_roll_deg, ..., sN_yaw_deg."""
-    return ["t_s"] + euler_columns(robot)
+def age_columns(robot: Robot) -> list[str]:
+    """Names of the optional sample age columns s0_age_ms .. sN_age_ms, in sensor order."""
+    return [f"s{i}_{AGE_SUFFIX}" for i in range(robot.sensor_count)]
+
+
+def angles_header(robot: Robot, ages: bool = False) -> list[str]:
+    """The ANGLES.csv header of a robot with Euler columns: t_s, s0_roll_deg, ..., sN_yaw_deg, then
+    (``ages``) s0_age_ms .. sN_age_ms."""
+    return ["t_s"] + euler_columns(robot) + (age_columns(robot) if ages else [])
 
 
 def _sensor_index(column: str) -> int | None:
@@ -85,11 +94,13 @@ class AnglesChunk:
     angles  (k, n+1, 3)     roll, pitch, yaw degrees of sensors 0..n (kind "euler"), or
             (k, n+1, 4)     w, x, y, z (kind "quaternion"); C-contiguous float64
     line    (k,)            the 1-based line number of each row in the file
+    age_ms  (k, n+1)        the si_age_ms columns, or None when the file has none
     """
 
     t_s: np.ndarray
     angles: np.ndarray
     line: np.ndarray
+    age_ms: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -99,7 +110,8 @@ class AnglesReader:
     """An ANGLES.csv opened for reading in chunks of up to ``chunk_rows`` rows.
 
     The header is checked on construction. Attributes: ``kind`` ("euler" or "quaternion"),
-    ``columns`` (the columns used: t_s then the sensor columns in sensor order),
+    ``columns`` (the columns used: t_s, the sensor columns in sensor order, then the age columns
+    when the file has them: ``has_ages``),
     ``rows_total_estimate`` (from the file size; for progress bars). Iterating yields
     AnglesChunk objects; any bad cell raises CsvError. Use as a context manager or close().
     The file is read in blocks of 4 MB and parsed by the extension (snakesense/_csv.cpp,
@@ -186,7 +198,12 @@ class AnglesReader:
             missing = next(name for name in wanted if name not in index)
             other = "" if wanted is quaternion else " (or the quaternion columns si_qw, si_qx, si_qy, si_qz of every sensor)"
             raise self._error(1, f"missing column '{missing}'{other}")
-        self.columns = ["t_s"] + sensor_columns
+        ages = age_columns(self.robot)
+        self.has_ages = all(name in index for name in ages)
+        if not self.has_ages and any(name in index for name in ages):
+            missing = next(name for name in ages if name not in index)
+            raise self._error(1, f"missing column '{missing}' (the age columns si_age_ms come for every sensor or none)")
+        self.columns = ["t_s"] + sensor_columns + (ages if self.has_ages else [])
         self._usecols = [index[name] for name in self.columns]
         self._width = width
         self._cells = len(names)
@@ -233,10 +250,11 @@ class AnglesReader:
             if rows:
                 table = values[:rows]
                 t_s = np.ascontiguousarray(table[:, 0])
-                angles = np.ascontiguousarray(table[:, 1:]).reshape(rows, b, width)
+                angles = np.ascontiguousarray(table[:, 1:1 + b * width]).reshape(rows, b, width)
                 if self.kind == "quaternion":
                     self._check_norms(angles, lines[:rows])
-                yield AnglesChunk(t_s, angles, lines[:rows].copy())
+                age_ms = np.ascontiguousarray(table[:, 1 + b * width:]) if self.has_ages else None
+                yield AnglesChunk(t_s, angles, lines[:rows].copy(), age_ms)
             if final and start >= len(data):
                 return
 

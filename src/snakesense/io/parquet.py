@@ -18,8 +18,8 @@ from typing import IO, Any, Iterator
 import numpy as np
 
 from ..model import Robot, Shape
-from .csv import (AnglesChunk, CsvError, angles_header, chain_columns, euler_columns, platform_list, quaternion_columns,
-                  shape_columns, shape_table)
+from .csv import (AnglesChunk, CsvError, age_columns, angles_header, chain_columns, euler_columns, platform_list,
+                  quaternion_columns, shape_columns, shape_table)
 
 PARQUET_SUFFIX = ".parquet"
 
@@ -60,11 +60,13 @@ def _shape_arrays(t_s: np.ndarray, shape: Shape, health: Any) -> list[Any]:
     return arrays + chain_arrays(health) if health is not None else arrays
 
 
-def angles_to_arrow(robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray) -> Any:
+def angles_to_arrow(robot: Robot, t_s: np.ndarray, euler_deg: np.ndarray, age_ms: np.ndarray | None = None) -> Any:
     """The ANGLES table (t_s, s0_roll_deg, ...) of Euler angles (T, n+1, 3), as a pyarrow.Table."""
     t_s = np.asarray(t_s, dtype=np.float64)
     euler = np.asarray(euler_deg, dtype=np.float64).reshape(len(t_s), -1)
-    return _table(angles_header(robot), np.column_stack([t_s, euler]))
+    if age_ms is None:
+        return _table(angles_header(robot), np.column_stack([t_s, euler]))
+    return _table(angles_header(robot, ages=True), np.column_stack([t_s, euler, age_ms]))
 
 
 def _columns_for(names: list[str], robot: Robot, where: str) -> tuple[str, list[str], int]:
@@ -133,18 +135,27 @@ class ParquetAnglesReader:
             raise CsvError(f"{self.path}: angles file not found") from None
         except (pa.ArrowInvalid, OSError) as e:
             raise CsvError(f"{self.path}: not a Parquet file: {e}") from None
-        self.kind, sensor_columns, self._width = _columns_for(self._file.schema_arrow.names, robot, self.path)
-        self.columns = ["t_s"] + sensor_columns
+        names = self._file.schema_arrow.names
+        self.kind, sensor_columns, self._width = _columns_for(names, robot, self.path)
+        ages = age_columns(robot)
+        self.has_ages = all(name in names for name in ages)
+        if not self.has_ages and any(name in names for name in ages):
+            missing = next(name for name in ages if name not in names)
+            raise CsvError(f"{self.path}: missing column '{missing}' (the age columns si_age_ms come for every "
+                           f"sensor or none)")
+        self.columns = ["t_s"] + sensor_columns + (ages if self.has_ages else [])
         self.rows_total_estimate = self._file.metadata.num_rows
 
     def __iter__(self) -> Iterator[AnglesChunk]:
         row = 1
         for batch in self._file.iter_batches(batch_size=self.chunk_rows, columns=self.columns):
             values = _numbers(batch, self.columns, self.path, row)
-            angles = np.ascontiguousarray(values[:, 1:]).reshape(len(values), self.robot.sensor_count, self._width)
+            b = self.robot.sensor_count
+            angles = np.ascontiguousarray(values[:, 1:1 + b * self._width]).reshape(len(values), b, self._width)
             if self.kind == "quaternion":
                 angles /= np.linalg.norm(angles, axis=-1, keepdims=True)
-            yield AnglesChunk(np.ascontiguousarray(values[:, 0]), angles, np.arange(row, row + len(values)))
+            age_ms = np.ascontiguousarray(values[:, 1 + b * self._width:]) if self.has_ages else None
+            yield AnglesChunk(np.ascontiguousarray(values[:, 0]), angles, np.arange(row, row + len(values)), age_ms)
             row += len(values)
 
     def close(self) -> None:
@@ -207,21 +218,25 @@ class ShapeParquetWriter:
 
 
 class AnglesParquetWriter:
-    """ANGLES rows (t_s, si_roll_deg, ...) to a Parquet file (a path or a binary file), batch by batch, zstd."""
+    """ANGLES rows (t_s, si_roll_deg, ..., with ``ages`` si_age_ms) to a Parquet file (a path or a binary
+    file), batch by batch, zstd."""
 
-    def __init__(self, file: str | Path | IO[bytes], robot: Robot):
+    def __init__(self, file: str | Path | IO[bytes], robot: Robot, ages: bool = False):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         self.robot = robot
         self.rows = 0
-        self._schema = pa.schema([(c, pa.float64()) for c in angles_header(robot)])
+        self.ages = ages
+        self._schema = pa.schema([(c, pa.float64()) for c in angles_header(robot, ages=ages)])
         self._writer = pq.ParquetWriter(file if not isinstance(file, Path) else str(file), self._schema,
                                         compression="zstd")
 
-    def write(self, t_s: np.ndarray, euler_deg: np.ndarray) -> None:
-        """Rows of Euler angles (T, n+1, 3) at times t_s (T,)."""
-        self._writer.write_table(angles_to_arrow(self.robot, t_s, euler_deg))
+    def write(self, t_s: np.ndarray, euler_deg: np.ndarray, age_ms: np.ndarray | None = None) -> None:
+        """Rows of Euler angles (T, n+1, 3) at times t_s (T,), and with ``ages`` the ages (T, n+1) ms."""
+        if self.ages and age_ms is None:
+            raise ValueError("this writer's file has age columns: give age_ms (T, n+1)")
+        self._writer.write_table(angles_to_arrow(self.robot, t_s, euler_deg, age_ms if self.ages else None))
         self.rows += len(t_s)
 
     def close(self) -> None:

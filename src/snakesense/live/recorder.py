@@ -43,7 +43,7 @@ class Recorder:
         self.rows = 0               # rows written or buffered
         self.skipped_missing = 0    # frames not recorded: a sensor never heard
         n, b = robot.modules, robot.sensor_count
-        self._angles = np.empty((rows, 1 + 3 * b))
+        self._angles = np.empty((rows, 1 + 4 * b))  # t_s, the angles, the ages
         self._shape = np.empty((rows, 1 + 2 * n + 6 * b + n))
         self._poses = self._shape[:, 1 + 2 * n:1 + 2 * n + 6 * b].reshape(rows, b, 6)
         self._twist = self._shape[:, 1 + 2 * n + 6 * b:]
@@ -60,7 +60,7 @@ class Recorder:
         self._files: list[Any] = []
         try:
             shape_header = shape_columns(robot) + (chain_columns(robot) if chain else [])
-            for p, header in zip(paths, (angles_header(robot), shape_header)):
+            for p, header in zip(paths, (angles_header(robot, ages=True), shape_header)):
                 header = header + [STATUS_COLUMN]
                 f = open(p, "xb", buffering=0)
                 self._files.append(f)
@@ -78,7 +78,8 @@ class Recorder:
         k, n = self._k, self.robot.modules
         a = self._angles[k]
         a[0] = frame.t_s
-        a[1:] = frame.euler_deg.reshape(-1)
+        a[1:1 + 3 * (n + 1)] = frame.euler_deg.reshape(-1)
+        a[1 + 3 * (n + 1):] = frame.age_ms
         s = self._shape[k]
         s[0] = frame.t_s
         s[1:1 + 2 * n] = shape.joint_deg.reshape(-1)

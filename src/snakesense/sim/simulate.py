@@ -101,6 +101,11 @@ class Simulation:
     def angle_chunks(self, rate_hz: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """(t_s (T,), euler_deg (T, n+1, 3)) chunks of the rows of ANGLES.csv at ``rate_hz``, a stretch at
         a time: the rows of SimulatedRecording.to_angles_table of the whole run, in order."""
+        return ((t, e) for t, e, _ in _angle_rows(self.stretches(), self.robot.sensor_count, rate_hz))
+
+    def angle_chunks_with_ages(self, rate_hz: float) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """``angle_chunks`` and each row's sensor ages: (t_s, euler_deg, age_ms (T, n+1)), the time from each
+        sensor's latest sample's arrival to the row (ANGLES.csv's si_age_ms)."""
         return _angle_rows(self.stretches(), self.robot.sensor_count, rate_hz)
 
     def angles_table(self, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +158,8 @@ def _future_bound(stretch: Any) -> np.ndarray:
     return stretch.arrival_t_s[-1] if len(stretch) else np.full(stretch.present.shape[1], -np.inf)
 
 
-def _angle_rows(stretches: Iterator[Any], b: int, rate_hz: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def _angle_rows(stretches: Iterator[Any], b: int, rate_hz: float) -> Iterator[tuple[np.ndarray, np.ndarray,
+                                                                                   np.ndarray]]:
     """SimulatedRecording.to_angles_table over consecutive stretches, without joining them: ticks
     t0 + k / rate from the first arrival t0, each row holding every sensor's latest sample arrived by
     then, up to the first tick at or after the last arrival. After each stretch the ticks before any
@@ -206,18 +212,21 @@ def _angle_rows(stretches: Iterator[Any], b: int, rate_hz: float) -> Iterator[tu
             yield rows
 
 
-def _rows_at(times: list[np.ndarray], values: list[np.ndarray], ticks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _rows_at(times: list[np.ndarray], values: list[np.ndarray], ticks: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                                           np.ndarray]:
     """The rows at ``ticks``: each sensor's latest sample arrived by each tick (times[i], values[i]: its
-    samples in arrival order); ticks before every sensor was heard are left out."""
+    samples in arrival order) and its age at the tick (ms); ticks before every sensor was heard are left out."""
     b = len(times)
     euler = np.empty((len(ticks), b, 3))
+    age_ms = np.empty((len(ticks), b))
     ok = np.ones(len(ticks), dtype=bool)
     for i in range(b):
         pos = np.searchsorted(times[i], ticks, side="right") - 1
         ok &= pos >= 0
         if times[i].size:
             euler[:, i] = values[i][np.maximum(pos, 0)]
-    return ticks[ok], euler[ok]
+            age_ms[:, i] = (ticks - times[i][np.maximum(pos, 0)]) * 1000.0
+    return ticks[ok], euler[ok], age_ms[ok]
 
 
 @dataclass
@@ -343,7 +352,7 @@ class Output:
     """A format of the sensors' output: what it is, and ``write(sim, path, out, rate_hz)``, which
     writes it to the open binary file ``out`` and says what it wrote ("6000 rows at 100 Hz"). Formats
     of the ANGLES rows also have ``rows(sim, path, out, rate_hz)``: a sink taking the rows chunk by
-    chunk (``write(t_s, euler_deg)``, then ``close() -> what it wrote``), so that one pass of the
+    chunk (``write(t_s, euler_deg, age_ms)``, then ``close() -> what it wrote``), so that one pass of the
     simulation can feed it and the truth."""
 
     what: str
@@ -354,10 +363,11 @@ class Output:
 class _AnglesCsvSink:
     def __init__(self, sim: Simulation, path: Path, out: BinaryIO, rate_hz: float):
         self.out, self.rate_hz, self.rows = out, rate_hz, 0
-        out.write((",".join(angles_header(sim.robot)) + "\n").encode())
+        out.write((",".join(angles_header(sim.robot, ages=True)) + "\n").encode())
 
-    def write(self, t_s: np.ndarray, euler_deg: np.ndarray) -> None:
-        rows = np.concatenate([np.asarray(t_s, dtype=float)[:, None], euler_deg.reshape(len(t_s), -1)], axis=1)
+    def write(self, t_s: np.ndarray, euler_deg: np.ndarray, age_ms: np.ndarray) -> None:
+        rows = np.concatenate([np.asarray(t_s, dtype=float)[:, None], euler_deg.reshape(len(t_s), -1), age_ms],
+                              axis=1)
         self.out.write(format_csv_rows(rows, trim_first_column=True))
         self.rows += len(t_s)
 
@@ -369,10 +379,10 @@ class _AnglesParquetSink:
     def __init__(self, sim: Simulation, path: Path, out: BinaryIO, rate_hz: float):
         from ..io.parquet import AnglesParquetWriter
 
-        self.writer, self.rate_hz = AnglesParquetWriter(out, sim.robot), rate_hz
+        self.writer, self.rate_hz = AnglesParquetWriter(out, sim.robot, ages=True), rate_hz
 
-    def write(self, t_s: np.ndarray, euler_deg: np.ndarray) -> None:
-        self.writer.write(t_s, euler_deg)  # a row group per chunk
+    def write(self, t_s: np.ndarray, euler_deg: np.ndarray, age_ms: np.ndarray) -> None:
+        self.writer.write(t_s, euler_deg, age_ms)  # a row group per chunk
 
     def close(self) -> str:
         self.writer.close()
@@ -386,7 +396,7 @@ class _AnglesMcapSink:
         self.robot, self.rate_hz = sim.robot, rate_hz
         self.log = McapLog(sim.robot, out, rate_hz=rate_hz)
 
-    def write(self, t_s: np.ndarray, euler_deg: np.ndarray) -> None:
+    def write(self, t_s: np.ndarray, euler_deg: np.ndarray, age_ms: np.ndarray | None = None) -> None:
         self.log.write_table(t_s, euler_deg, self.robot.shape(euler_deg))
 
     def close(self) -> str:
@@ -398,8 +408,8 @@ def _rows_output(sink: Callable[[Simulation, Path, BinaryIO, float], Any]) -> Ca
     """An Output's write: the simulation's ANGLES rows streamed into ``sink``, a chunk at a time."""
     def write(sim: Simulation, path: Path, out: BinaryIO, rate_hz: float) -> str:
         rows = sink(sim, path, out, rate_hz)
-        for t_s, euler in sim.angle_chunks(rate_hz):
-            rows.write(t_s, euler)
+        for t_s, euler, age_ms in sim.angle_chunks_with_ages(rate_hz):
+            rows.write(t_s, euler, age_ms)
         return rows.close()
 
     return write
@@ -485,9 +495,9 @@ def write_outputs(sim: Simulation, rate_hz: float, output: tuple[str | Path, Bin
     if truth is None:
         return what, 0
     truth_rows = TruthWriter(sim, truth)
-    for t_s, euler in sim.angle_chunks(rate_hz):
+    for t_s, euler, age_ms in sim.angle_chunks_with_ages(rate_hz):
         if sink is not None:
-            sink.write(t_s, euler)
+            sink.write(t_s, euler, age_ms)
         truth_rows.write(t_s)
     if sink is not None:
         what = sink.close()

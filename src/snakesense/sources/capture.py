@@ -284,8 +284,8 @@ def convert(capture: str | Path, robot: Robot, output: str | Path, *, rate_hz: f
     start = time.perf_counter()
     with ReplaySource(path, robot, fast=True) as source, atomic_output(output) as out:
         report("bytes", 0, source.bytes_total)
-        out.write((",".join(angles_header(robot)) + "\n").encode())
-        rows = np.empty((chunk_rows, 1 + 3 * b))
+        out.write((",".join(angles_header(robot, ages=True)) + "\n").encode())
+        rows = np.empty((chunk_rows, 1 + 4 * b))  # t_s, the angles, the ages
         k = 0
         last: Frame | None = None
         for frame in frames(source, assembler):
@@ -301,7 +301,8 @@ def convert(capture: str | Path, robot: Robot, output: str | Path, *, rate_hz: f
                 stats.t_first_s = frame.t_s
             stats.t_last_s = frame.t_s
             rows[k, 0] = frame.t_s
-            rows[k, 1:] = frame.euler_deg.reshape(-1)
+            rows[k, 1:1 + 3 * b] = frame.euler_deg.reshape(-1)
+            rows[k, 1 + 3 * b:] = frame.age_ms
             k += 1
             stats.rows += 1
             if k == chunk_rows:
