@@ -8,7 +8,9 @@
 Captures are assembled into frames like ``snakesense convert`` does (FrameAssembler at
 ``rate_hz``), starting at the first frame in which every sensor has been heard. A frame in
 which a sensor is stale (no new orientation for ``max_age_ms``) keeps its last angles and is
-marked in ``stale``.
+marked in ``stale``. With ``interpolate`` every sensor's orientation is interpolated to the
+frame's time from its samples before and after it (model.resample, docs/timing.md): the frames'
+ages (an ANGLES.csv's si_age_ms columns) give each sample's time.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ import numpy as np
 
 from ..io.csv import read_angles
 from ..model import Robot
-from ..model.rotations import matrix_from_euler_deg, matrix_from_quaternion
+from ..model.resample import align, quaternions_of
+from ..model.rotations import euler_deg_from_matrix, matrix_from_euler_deg, matrix_from_quaternion, quaternion_from_matrix
 from ..sources import DEFAULT_MAX_AGE_MS, FrameAssembler, Source, frames, open_source
 from ..sources.base import sensor_label
 from ..sources.replay import ReplaySource
@@ -95,20 +98,36 @@ def _from_euler(t_s: np.ndarray, euler: np.ndarray, stale: np.ndarray, source: s
     return Recording(np.asarray(t_s, dtype=float), matrix_from_euler_deg(euler), euler, stale, source)
 
 
+def _interpolated(rec: Recording, age_ms: np.ndarray, latency_ms: float) -> Recording:
+    """``rec`` with every sensor's orientation at the frames' times (model.resample.align)."""
+    kind, angles = ("euler", rec.euler_deg) if rec.euler_deg is not None else ("quaternion", None)
+    wxyz = quaternions_of(angles, kind) if angles is not None else quaternion_from_matrix(rec.world_from_sensor)
+    aligned, _, _ = align(rec.t_s, wxyz, age_ms, latency_ms=latency_ms)
+    m = matrix_from_quaternion(aligned)
+    return Recording(rec.t_s, m, euler_deg_from_matrix(m), rec.stale, rec.source, rec.offset_s)
+
+
 def read_recording(path: str | Path, robot: Robot, *, rate_hz: float = 100.0, max_age_ms: float = DEFAULT_MAX_AGE_MS,
-                   progress: Progress | None = None) -> Recording:
+                   progress: Progress | None = None, interpolate: bool = False, latency_ms: float = 0.0) -> Recording:
     """Every frame of a file: an ANGLES.csv (read as it is) or a capture (CAN log, .wt901, .bin;
-    assembled at ``rate_hz``). ``replay:FILE`` is the same as FILE. Errors name the file."""
+    assembled at ``rate_hz``). ``replay:FILE`` is the same as FILE. Errors name the file.
+    ``interpolate``: each sensor's orientation at the frames' times (module docstring; an ANGLES.csv
+    needs its si_age_ms columns), ``latency_ms`` from a measurement to its arrival."""
     text = str(path)
     path = Path(text[len("replay:"):] if text.startswith("replay:") else text)
     report = progress if progress is not None else (lambda stage, done, total: None)
     if path.suffix.lower() == ".csv":
-        times, angles = [], []
+        times, angles, ages = [], [], []
         with read_angles(path, robot) as reader:
+            if interpolate and not reader.has_ages:
+                raise ValueError(f"{path}: interpolating to the frames' times needs the sample ages, the columns "
+                                 f"s0_age_ms .. s{robot.sensor_count - 1}_age_ms (written by simulate, convert "
+                                 f"and run --record: docs/timing.md); this file has none")
             report("rows", 0, reader.rows_total_estimate)
             for chunk in reader:
                 times.append(chunk.t_s)
                 angles.append(chunk.angles)
+                ages.append(chunk.age_ms)
                 report("rows", sum(map(len, times)), reader.rows_total_estimate)
             kind = reader.kind
         if not times:
@@ -118,38 +137,42 @@ def read_recording(path: str | Path, robot: Robot, *, rate_hz: float = 100.0, ma
             k = int(np.argmax(np.diff(t_s) <= 0)) + 1
             raise ValueError(f"{path}: t_s does not increase at row {k + 1} ({t_s[k - 1]:g} then {t_s[k]:g})")
         stale = np.zeros(a.shape[:2], dtype=bool)
-        if kind == "euler":
-            return _from_euler(t_s, a, stale, str(path))
-        return Recording(t_s, matrix_from_quaternion(a), None, stale, str(path))
+        rec = _from_euler(t_s, a, stale, str(path)) if kind == "euler" else \
+            Recording(t_s, matrix_from_quaternion(a), None, stale, str(path))
+        return _interpolated(rec, np.concatenate(ages), latency_ms) if interpolate else rec
     with ReplaySource(path, robot, fast=True) as source:
-        return _collect(source, robot, rate_hz, max_age_ms, None, None, lambda: report(
+        rec, age_ms = _collect(source, robot, rate_hz, max_age_ms, None, None, lambda: report(
             "bytes", source.bytes_read, source.bytes_total), str(path))
+    return _interpolated(rec, age_ms, latency_ms) if interpolate else rec
 
 
 def record_source(source: str | Source, robot: Robot, seconds: float, *, rate_hz: float = 100.0,
                   max_age_ms: float = DEFAULT_MAX_AGE_MS, stop: threading.Event | None = None,
-                  progress: Progress | None = None) -> Recording:
+                  progress: Progress | None = None, interpolate: bool = False, latency_ms: float = 0.0) -> Recording:
     """``seconds`` of frames from a live source (a URI, or an open Source, closed at the end),
     counted from the first frame in which every sensor has been heard; ``stop`` ends it early.
-    progress(stage "seconds", done, total) in whole seconds."""
+    progress(stage "seconds", done, total) in whole seconds. ``interpolate``, ``latency_ms``: as
+    read_recording's."""
     if not (math.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be a positive number, got {seconds}")
     src = open_source(source, robot) if isinstance(source, str) else source
     report = progress if progress is not None else (lambda stage, done, total: None)
     try:
-        return _collect(src, robot, rate_hz, max_age_ms, seconds, stop,
-                        None, src.uri, lambda done: report("seconds", int(done), int(math.ceil(seconds))))
+        rec, age_ms = _collect(src, robot, rate_hz, max_age_ms, seconds, stop,
+                               None, src.uri, lambda done: report("seconds", int(done), int(math.ceil(seconds))))
     finally:
         src.close()
+    return _interpolated(rec, age_ms, latency_ms) if interpolate else rec
 
 
 def _collect(source: Source, robot: Robot, rate_hz: float, max_age_ms: float, seconds: float | None,
              stop: threading.Event | None, tick: Callable[[], None] | None, name: str,
-             elapsed: Callable[[float], None] | None = None) -> Recording:
+             elapsed: Callable[[float], None] | None = None) -> tuple[Recording, np.ndarray]:
     assembler = FrameAssembler(robot, rate_hz, max_age_ms)
     b = robot.sensor_count
     t_s: list[float] = []
     euler: list[np.ndarray] = []
+    ages: list[np.ndarray] = []
     stale: list[np.ndarray] = []
     last = None
     wall_start = time.monotonic()
@@ -161,6 +184,7 @@ def _collect(source: Source, robot: Robot, rate_hz: float, max_age_ms: float, se
                 raise ValueError(f"{name}: sensor P{lost[0]} went missing at t_s {frame.t_s:.3f}")
             t_s.append(frame.t_s)
             euler.append(frame.euler_deg)
+            ages.append(frame.age_ms)
             stale.append(np.fromiter((s != "ok" for s in frame.state), bool, b))
         if tick is not None and k % 1024 == 0:
             tick()
@@ -181,7 +205,7 @@ def _collect(source: Source, robot: Robot, rate_hz: float, max_age_ms: float, se
             raise ValueError(f"{name}: no samples for the robot's sensors")
         never = [f"P{p} ({sensor_label(robot.sensors[p])})" for p, s in enumerate(last.state) if s == "missing"]
         raise ValueError(f"{name}: never heard from {', '.join(never)}")
-    return _from_euler(np.array(t_s), np.stack(euler), np.stack(stale), name)
+    return _from_euler(np.array(t_s), np.stack(euler), np.stack(stale), name), np.stack(ages)
 
 
 def parse_span(text: str, what: str = "window") -> tuple[float | None, float | None]:

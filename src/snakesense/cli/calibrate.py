@@ -15,7 +15,7 @@ from ..calibration.motion import MAX_UNCERTAINTY_DEG
 from ..model import Robot
 from ..model.calibration import Calibration
 from ..sources import DEFAULT_MAX_AGE_MS
-from .common import CONVENTIONS, SOURCES_HELP, ProgressBar, positive, stop_on_signals
+from .common import CONVENTIONS, SOURCES_HELP, ProgressBar, add_timing_arguments, positive, stop_on_signals
 
 CALIBRATE_HELP = f"""\
 methods (--method):
@@ -38,7 +38,8 @@ format and the method: docs/formats.md, docs/calibration.md."""
 
 
 def add_input_arguments(p: argparse.ArgumentParser) -> None:
-    """--input FILE | --source SRC --seconds S, --window, --rate, --max-age-ms (calibrate and check)."""
+    """--input FILE | --source SRC --seconds S, --window, --rate, --max-age-ms, --interpolate, --latency-ms
+    (calibrate and check)."""
     p.add_argument("--input", metavar="FILE", help="a recording: ANGLES.csv, a CAN log or a WT901 capture")
     p.add_argument("--source", metavar="SRC", help="record live from a source instead (with --seconds)")
     p.add_argument("--seconds", type=positive, metavar="S", help="with --source: seconds to record")
@@ -48,6 +49,7 @@ def add_input_arguments(p: argparse.ArgumentParser) -> None:
                    help="frame rate for captures and sources (default 100 Hz)")
     p.add_argument("--max-age-ms", type=positive, default=DEFAULT_MAX_AGE_MS, metavar="MS",
                    help=f"a sensor is stale after MS without an orientation (default {DEFAULT_MAX_AGE_MS:g})")
+    add_timing_arguments(p)
 
 
 def read_input(args: argparse.Namespace, robot: Robot, quiet: bool) -> tuple[Recording, str]:
@@ -60,14 +62,16 @@ def read_input(args: argparse.Namespace, robot: Robot, quiet: bool) -> tuple[Rec
         raise ValueError("--seconds goes with --source, not with --input (use --window for a stretch of a file)")
     with ProgressBar(False if quiet else None, unit="", describe=True, delay=0.5) as bar:
         if args.input is not None:
-            rec = read_recording(args.input, robot, rate_hz=args.rate, max_age_ms=args.max_age_ms, progress=bar)
+            rec = read_recording(args.input, robot, rate_hz=args.rate, max_age_ms=args.max_age_ms, progress=bar,
+                                 interpolate=args.interpolate, latency_ms=args.latency_ms)
             name = args.input
         else:
             if not quiet:
                 print(f"snakesense: recording {args.seconds:g} s from {args.source}", file=sys.stderr, flush=True)
             with stop_on_signals() as stop:
                 rec = record_source(args.source, robot, args.seconds, rate_hz=args.rate, max_age_ms=args.max_age_ms,
-                                    stop=stop, progress=bar)
+                                    stop=stop, progress=bar, interpolate=args.interpolate,
+                                    latency_ms=args.latency_ms)
             name = args.source
     return rec, name
 

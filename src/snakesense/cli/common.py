@@ -106,6 +106,27 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
                         "(magnetometer-free) (default: the robot file's [estimator] heading, else all)")
 
 
+def add_timing_arguments(p: argparse.ArgumentParser) -> None:
+    """--interpolate and --latency-ms (docs/timing.md) of the commands that read recorded frames."""
+    p.add_argument("--interpolate", action="store_true",
+                   help="each sensor's orientation interpolated to the row's time from its samples before and "
+                        "after it (needs the si_age_ms columns of simulate, convert and run --record; "
+                        "docs/timing.md): free-running sensors' samples of different instants no longer mix")
+    p.add_argument("--latency-ms", type=_non_negative_float, default=0.0, metavar="MS",
+                   help="with --interpolate: the time from a sensor's measurement to its arrival, the same for "
+                        "every sensor (default 0; a WT901 on a CAN node: about 1.2, docs/timing.md)")
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
 def estimator_options(args: argparse.Namespace) -> dict[str, Any]:
     """The estimator's keyword arguments from add_estimator_arguments' options (None: not given)."""
     return {"heading": args.heading}

@@ -8,7 +8,8 @@ from typing import Any
 
 from ..estimators.files import run_shape
 from ..model import Robot
-from .common import CONVENTIONS, ProgressBar, add_estimator_arguments, estimator_options, non_negative_int
+from .common import (CONVENTIONS, ProgressBar, add_estimator_arguments, add_timing_arguments, estimator_options,
+                     non_negative_int)
 
 SHAPE_HELP = """\
 Reads ANGLES.csv (t_s and, per sensor i = 0..n, si_roll_deg, si_pitch_deg, si_yaw_deg,
@@ -19,6 +20,8 @@ jN_twist_deg, each joint's residual twist (the sensor-health signal; 6 decimals)
 With --estimator chain the rows run in order (each warm-started from the one before) and
 its health columns follow: chain_iterations, chain_converged, chain_at_limit,
 jj_unobservable, chain_cost, si_heading_residual_deg, chain_distrusted (P3+P7 or empty).
+With --interpolate each sensor's orientation is first interpolated to the row's time from its
+samples before and after (the si_age_ms columns; docs/timing.md).
 The output appears only when the whole input was read without error."""
 
 
@@ -34,6 +37,7 @@ def register(sub: Any) -> None:
     p.add_argument("--calibration", metavar="FILE", help="calibration file (snakesense calibrate): the sensors' "
                    "measured mountings in place of the robot file's; one made for another robot is an error")
     add_estimator_arguments(p)
+    add_timing_arguments(p)
     p.add_argument("--threads", type=non_negative_int, default=0, metavar="N", help="worker threads (default 0: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
     p.set_defaults(func=run)
@@ -45,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
         robot = robot.with_calibration(args.calibration)
     with ProgressBar(False if args.quiet else None, unit=" rows", unit_scale=True) as bar:
         stats = run_shape(robot, args.angles, args.output, threads=args.threads, progress=bar,
-                          estimator=args.estimator, options=estimator_options(args))
+                          estimator=args.estimator, options=estimator_options(args), interpolate=args.interpolate,
+                          latency_ms=args.latency_ms)
     if not args.quiet:
         rate = stats.rows / stats.seconds if stats.seconds > 0 else float("inf")
         twist = (f"max |twist| {abs(stats.max_twist_deg):.3f} deg on joint {stats.max_twist_joint} "

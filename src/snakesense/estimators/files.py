@@ -13,10 +13,11 @@ from typing import IO, Any, Callable
 import numpy as np
 
 from ..io.atomic import WriteBehind, atomic_output
-from ..io.csv import CsvError, ShapeWriter, read_angles
+from ..io.csv import AnglesChunk, CsvError, ShapeWriter, read_angles
 from ..io.mcap import MCAP_SUFFIX
 from ..io.parquet import PARQUET_SUFFIX
 from ..model import Robot, Shape
+from ..model.resample import SampleAligner
 from . import make_estimator
 
 
@@ -123,11 +124,56 @@ def shape_writer(path: str | Path, out: IO[bytes], robot: Robot, kind: str = "eu
     return _ShapeOutput(path, out, robot, kind, chain, threads)
 
 
+@dataclass(frozen=True)
+class _AlignedChunk(AnglesChunk):
+    """An AnglesChunk (its angles as read) and every sensor's orientation at the rows' times."""
+
+    wxyz: np.ndarray | None = None
+
+
+def aligned_chunks(chunks: Any, sensor_count: int, kind: str, latency_ms: float = 0.0) -> Any:
+    """AnglesChunks with ages -> _AlignedChunks: the same rows, in order, each sensor's orientation
+    interpolated to the row's time (model.resample; a row is given once the samples after it are read)."""
+    aligner = SampleAligner(sensor_count, latency_ms=latency_ms)
+    held: list[AnglesChunk] = []  # rows read, not given yet, in order
+
+    def give(batches: Any) -> Any:
+        for t_s, wxyz, _ in batches:
+            m = len(t_s)
+            rows = _concatenate_chunks(held)
+            held[:] = [AnglesChunk(rows.t_s[m:], rows.angles[m:], rows.line[m:], rows.age_ms[m:])] if len(rows) > m \
+                else []
+            yield _AlignedChunk(t_s, rows.angles[:m], rows.line[:m], rows.age_ms[:m], np.ascontiguousarray(wxyz))
+
+    last_t = -np.inf
+    for chunk in chunks:
+        t = np.concatenate([[last_t], chunk.t_s])
+        back = np.flatnonzero(np.diff(t) <= 0)
+        if back.size:
+            k = int(back[0])
+            raise CsvError(f"{getattr(chunks, 'path', 'ANGLES.csv')}:{chunk.line[k]}: t_s {t[k + 1]:g} does not come "
+                           f"after the row before ({t[k]:g}): interpolating needs rows in time order")
+        if len(chunk):
+            last_t = float(chunk.t_s[-1])
+        held.append(chunk)
+        yield from give(aligner.push(chunk.t_s, chunk.angles, kind, chunk.age_ms))
+    yield from give(aligner.flush())
+
+
+def _concatenate_chunks(chunks: list[AnglesChunk]) -> AnglesChunk:
+    if len(chunks) == 1:
+        return chunks[0]
+    return AnglesChunk(*(np.concatenate([getattr(c, name) for c in chunks]) for name in ("t_s", "angles", "line", "age_ms")))
+
+
 def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, threads: int = 0,
               progress: Callable[[str, int, int | None], None] | None = None, chunk_rows: int = 8192,
-              estimator: str = "direct", options: dict[str, Any] | None = None) -> ShapeStats:
+              estimator: str = "direct", options: dict[str, Any] | None = None, interpolate: bool = False,
+              latency_ms: float = 0.0) -> ShapeStats:
     """Stream ANGLES.csv through the estimator (ESTIMATORS; ``options`` its keyword arguments) into
-    SHAPE.csv (written atomically), chunk by chunk.
+    SHAPE.csv (written atomically), chunk by chunk. With ``interpolate`` every sensor's orientation is
+    interpolated to the row's time from its samples before and after (the file's si_age_ms columns,
+    ``latency_ms`` from measurement to arrival: docs/timing.md); the shape's rows and times are the same.
 
     progress(stage, done, total) is called after each chunk: stage "rows", rows done of the
     reader's estimate of the total (None when it has none; the estimate may be low).
@@ -140,8 +186,19 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     start = time.perf_counter()
     # Three things at once: a thread parses the next chunk (ahead), this one computes and formats
     # (the C core and the formatter on `threads`), a thread writes the text before (write-behind).
-    with open_angles(angles_path, robot, chunk_rows) as reader, atomic_output(output_path) as out, \
-            _Ahead(reader) as chunks, WriteBehind(out) as behind:
+    with open_angles(angles_path, robot, chunk_rows) as reader:
+        if interpolate and not getattr(reader, "has_ages", False):
+            raise ValueError(f"{angles_path}: interpolating to the rows' times needs the sample ages, the columns "
+                             f"s0_age_ms .. s{robot.sensor_count - 1}_age_ms (written by simulate, convert and "
+                             f"run --record: docs/timing.md); this file has none")
+        source = aligned_chunks(reader, robot.sensor_count, reader.kind, latency_ms) if interpolate else reader
+        return _run_shape(robot, reader, source, angles_path, output_path, est, stats, start, report, threads)
+
+
+def _run_shape(robot: Robot, reader: Any, source: Any, angles_path: str | Path, output_path: str | Path, est: Any,
+               stats: ShapeStats, start: float, report: Callable[[str, int, int | None], None],
+               threads: int) -> ShapeStats:
+    with atomic_output(output_path) as out, _Ahead(source) as chunks, WriteBehind(out) as behind:
         report("rows", 0, reader.rows_total_estimate)
         writer = shape_writer(output_path, behind if _csv_output(output_path) else out, robot, reader.kind,
                               chain=est.health is not None, threads=threads)
@@ -155,7 +212,10 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
                 break
             reuse = buffer if buffer is not None and buffer.frames == len(chunk) else None
             try:
-                shape, health = est.estimate_batch(chunk.angles, reader.kind, threads=threads, out=reuse)
+                wxyz = getattr(chunk, "wxyz", None)  # interpolated to the rows' times (aligned_chunks)
+                shape, health = est.estimate_batch(chunk.angles if wxyz is None else wxyz,
+                                                   reader.kind if wxyz is None else "quaternion",
+                                                   threads=threads, out=reuse)
             except ValueError as e:  # the reader checks cells; anything left is named by row here
                 raise CsvError(f"{angles_path}:{chunk.line[0]}-{chunk.line[-1]}: {e}") from None
             buffer = shape

@@ -24,6 +24,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from ..model import Robot, Shape
+from ..model.rotations import quaternion_from_matrix
 
 TF_TOPIC = "/tf"
 ROBOT_DESCRIPTION_TOPIC = "/robot_description"
@@ -93,32 +94,8 @@ def display_urdf(robot: Robot) -> str:
 
 
 def quaternion_xyzw(m: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (Shepperd's method; w >= 0)."""
-    m = np.asarray(m, dtype=np.float64)
-    q = np.empty(m.shape[:-2] + (4,))
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    diag = np.stack([m[..., 0, 0], m[..., 1, 1], m[..., 2, 2], tr], axis=-1)
-    which = np.argmax(diag, axis=-1)
-    for k in range(4):
-        sel = which == k
-        if not sel.any():
-            continue
-        r = m[sel]
-        if k == 3:
-            s = np.sqrt(1.0 + tr[sel]) * 2
-            q[sel] = np.stack([(r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
-                               (r[:, 1, 0] - r[:, 0, 1]) / s, 0.25 * s], axis=-1)
-        else:
-            i, j, l = k, (k + 1) % 3, (k + 2) % 3
-            s = np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, l, l]) * 2
-            v = np.empty((len(r), 4))
-            v[:, i] = 0.25 * s
-            v[:, j] = (r[:, j, i] + r[:, i, j]) / s
-            v[:, l] = (r[:, l, i] + r[:, i, l]) / s
-            v[:, 3] = (r[:, l, j] - r[:, j, l]) / s
-            q[sel] = v
-    q *= np.where(q[..., 3:] < 0, -1.0, 1.0)
-    return q
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (w >= 0; model.rotations)."""
+    return np.roll(quaternion_from_matrix(m), -1, axis=-1)
 
 
 def chain_transforms(shape: Shape) -> tuple[np.ndarray, np.ndarray]:

@@ -53,6 +53,60 @@ def euler_deg_from_matrix(m: np.ndarray, gimbal_epsilon: float = 1e-12) -> np.nd
     return rpy  # roll, yaw in (-180, 180]
 
 
+def quaternion_from_euler_deg(rpy_deg: np.ndarray) -> np.ndarray:
+    """(..., 3) roll, pitch, yaw degrees -> (..., 4) w, x, y, z of Rz(yaw) @ Ry(pitch) @ Rx(roll) (w >= 0 not enforced)."""
+    a, b, g = np.moveaxis(np.radians(rpy_deg) * 0.5, -1, 0)
+    ca, sa, cb, sb, cg, sg = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(g), np.sin(g)
+    return np.stack([ca * cb * cg + sa * sb * sg, sa * cb * cg - ca * sb * sg,
+                     ca * sb * cg + sa * cb * sg, ca * cb * sg - sa * sb * cg], axis=-1)
+
+
+def quaternion_from_matrix(m: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions w, x, y, z with w >= 0 (Shepperd's
+    method: from the largest of the diagonal and the trace, accurate for every rotation, 180 deg too)."""
+    m = np.asarray(m, dtype=np.float64)
+    q = np.empty(m.shape[:-2] + (4,))
+    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    which = np.argmax(np.stack([m[..., 0, 0], m[..., 1, 1], m[..., 2, 2], tr], axis=-1), axis=-1)
+    for k in range(4):
+        sel = which == k
+        if not sel.any():
+            continue
+        r = m[sel]
+        v = np.empty((len(r), 4))
+        if k == 3:
+            s = np.sqrt(1.0 + tr[sel]) * 2
+            v[:, 0] = 0.25 * s
+            v[:, 1:] = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], -1) / s[:, None]
+        else:
+            i, j, l = k, (k + 1) % 3, (k + 2) % 3
+            s = np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, l, l]) * 2
+            v[:, 1 + i] = 0.25 * s
+            v[:, 1 + j] = (r[:, j, i] + r[:, i, j]) / s
+            v[:, 1 + l] = (r[:, l, i] + r[:, i, l]) / s
+            v[:, 0] = (r[:, l, j] - r[:, j, l]) / s
+        q[sel] = v
+    q *= np.where(q[..., :1] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions, (...) fractions -> the rotation a fraction u of the way from q0 to q1
+    along the shorter arc (u = 0: q0; u = 1: q1 or -q1), unit length."""
+    q0, q1, u = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64), np.asarray(u, dtype=np.float64)
+    dot = np.sum(q0 * q1, axis=-1)
+    q1 = np.where((dot < 0.0)[..., None], -q1, q1)
+    dot = np.minimum(np.abs(dot), 1.0)
+    theta = np.arccos(dot)
+    sin_theta = np.sin(theta)
+    small = sin_theta < 1e-9  # (nearly) the same rotation: the straight line is exact enough
+    safe = np.where(small, 1.0, sin_theta)
+    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * theta) / safe)
+    w1 = np.where(small, u, np.sin(u * theta) / safe)
+    q = w0[..., None] * q0 + w1[..., None] * q1
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
 def matrix_from_quaternion(wxyz: np.ndarray) -> np.ndarray:
     """(..., 4) quaternions w, x, y, z (normalised here) -> (..., 3, 3)."""
     q = wxyz / np.linalg.norm(wxyz, axis=-1, keepdims=True)
