@@ -359,3 +359,21 @@ def test_frames_from_a_live_source_stay_within_one_period():
                 break
     assert all(f_state == "missing" for f_state in f.state)
     assert max(waits) < a.period_s + 1.0
+
+
+def test_a_frames_sensor_summaries_are_its_own_snapshot_made_when_read():
+    """Frame.sensors is made on first reading from the frame's own copy of the counters: samples added
+    after the frame do not change it; it is a sequence of SensorSummary like a tuple."""
+    robot = Robot(modules=2)
+    a = FrameAssembler(robot)
+    for k in range(3):
+        for p in range(2):  # P2 never heard
+            a.add(Sample(k * 0.01, p, "euler", (1.0, 2.0, 3.0), k, 0))
+    f = a.frame(0.025)
+    a.add(Sample(0.03, 0, "euler", (1.0, 2.0, 3.0), 9, 0))  # a gap of 6: drops, after the frame
+    assert f.state == ("ok", "ok", "missing") and f.degraded
+    assert [s.samples for s in f.sensors] == [3, 3, 0] and [s.drops for s in f.sensors] == [0, 0, 0]
+    assert len(f.sensors) == 3 and f.sensors[-1].state == "missing" and math.isnan(f.sensors[2].age_ms)
+    assert f.sensors == tuple(f.sensors) and f.drops.tolist() == [0, 0, 0]
+    g = a.frame(0.035)
+    assert g.sensors[0].drops == 6 and g.sensors[0].samples == 4 and g.state is f.state  # one tuple per pattern

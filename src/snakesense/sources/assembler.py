@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Iterator
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -66,6 +66,45 @@ class SensorSummary:
     timeout_frames: int = 0
 
 
+class SensorSummaries(Sequence[SensorSummary]):
+    """The SensorSummary of every sensor at one frame, made when first asked for (a frame's own
+    snapshot of the counters: most frames are never asked, and the pipeline makes 100 a second)."""
+
+    __slots__ = ("_state", "_age_ms", "_counters", "_rate", "_made")
+
+    def __init__(self, state: tuple[str, ...], age_ms: np.ndarray, counters: np.ndarray, rate: np.ndarray):
+        self._state, self._age_ms, self._counters, self._rate = state, age_ms, counters, rate
+        self._made: tuple[SensorSummary, ...] | None = None
+
+    def _all(self) -> tuple[SensorSummary, ...]:
+        if self._made is None:
+            samples, drops, duplicates, checksum, status, restarts, timeouts = self._counters.tolist()
+            self._made = tuple(SensorSummary(p, *row) for p, row in enumerate(zip(
+                self._state, self._age_ms.tolist(), samples, self._rate.tolist(), drops, duplicates, checksum, status,
+                restarts, timeouts)))
+        return self._made
+
+    def __getitem__(self, index):  # type: ignore[override]
+        return self._all()[index]
+
+    def __len__(self) -> int:
+        return len(self._state)
+
+    def __iter__(self) -> Iterator[SensorSummary]:
+        return iter(self._all())
+
+    def __eq__(self, other: object) -> bool:
+        return tuple(self) == (tuple(other) if isinstance(other, (tuple, SensorSummaries)) else other)
+
+    def __repr__(self) -> str:
+        return repr(self._all())
+
+
+# the counters of FrameAssembler._counters, in this order (SensorSummary's fields)
+_COUNTERS = ("samples", "drops", "duplicates", "checksum_flagged", "status", "restarts", "timeout_frames")
+_STATE_CODES = np.array(STATES)
+
+
 @dataclass(frozen=True, slots=True)
 class Frame:
     """All n+1 sensor orientations at one tick.
@@ -79,7 +118,7 @@ class Frame:
     drops      (n+1,) int64 counter gaps so far, per sensor
     status     (n+1,) uint8 latest status flags per sensor (sources.STATUS_*)
     degraded   True when any sensor is not "ok"
-    sensors    a SensorSummary per sensor
+    sensors    a SensorSummary per sensor (a sequence; SensorSummaries, made when first read)
     tick       the tick of the frames driver it was built at (0, 1, ...: ticks skipped leave gaps);
                seq when built by hand
     """
@@ -92,7 +131,7 @@ class Frame:
     drops: np.ndarray
     status: np.ndarray
     degraded: bool
-    sensors: tuple[SensorSummary, ...]
+    sensors: Sequence[SensorSummary]
     tick: int = 0
 
 
@@ -120,18 +159,18 @@ class FrameAssembler:
         self._last_counter: list[int | None] = [None] * b
         self._t_counter = [math.nan] * b  # t_s of the sample with the last counter
         self._interval_s = [math.nan] * b  # mean time between consecutive counters
-        self.drops = np.zeros(b, dtype=np.int64)
-        self.restarts = np.zeros(b, dtype=np.int64)
-        self.duplicates = np.zeros(b, dtype=np.int64)
-        self.samples = np.zeros(b, dtype=np.int64)
-        self.checksum_flagged = np.zeros(b, dtype=np.int64)
-        self.timeout_frames = np.zeros(b, dtype=np.int64)
+        # every per-sensor counter is a row of one array, so that a frame's snapshot is one copy
+        self._counters = np.zeros((len(_COUNTERS), b), dtype=np.int64)
+        (self.samples, self.drops, self.duplicates, self.checksum_flagged, self._status_row, self.restarts,
+         self.timeout_frames) = self._counters
         self.status = np.zeros(b, dtype=np.uint8)
         self.gyro_dps = np.full((b, 3), np.nan)
         self.accel_g = np.full((b, 3), np.nan)
         self.samples_ignored = 0  # samples for a platform the robot does not have
         self.seq = 0
         self._rate_marks: list[tuple[float, np.ndarray]] = []  # (t_s, samples) snapshots, oldest first
+        self._no_rate = np.full(b, np.nan)
+        self._states: dict[bytes, tuple[str, ...]] = {}  # the state tuples met so far, by their codes
 
     def add(self, sample: Sample) -> None:
         """Take one sample (any order of sensors and kinds)."""
@@ -212,32 +251,33 @@ class FrameAssembler:
         if q.any():
             euler[q] = euler_deg_from_matrix(matrix_from_quaternion(self._orientation[q]))
         age_ms = (t_s - self._t_last) * 1000.0
-        timeout = (self.status & STATUS_SENSOR_TIMEOUT) != 0
-        state = tuple("missing" if a != a else "stale" if a > self.max_age_ms or t else "ok"
-                      for a, t in zip(age_ms.tolist(), timeout.tolist()))
+        # 0 ok, 1 stale, 2 missing, per sensor; the tuple of names is made once per distinct pattern
+        codes = np.where(age_ms != age_ms, 2, ((age_ms > self.max_age_ms) | ((self.status & STATUS_SENSOR_TIMEOUT) != 0))
+                         ).astype(np.uint8)
+        key = codes.tobytes()
+        state = self._states.get(key)
+        if state is None:
+            state = self._states[key] = tuple(_STATE_CODES[codes].tolist())
+        degraded = bool(codes.any())
+        self._status_row[:] = self.status
+        counters = self._counters.copy()
         rate = self._rates(t_s)
-        drops, status = self.drops.copy(), self.status.copy()
-        sensors = tuple(SensorSummary(p, st, a, int(n), r, int(d), int(dup), int(c), int(s), int(re), int(to))
-                        for p, (st, a, n, r, d, dup, c, s, re, to) in enumerate(zip(
-                            state, age_ms.tolist(), self.samples.tolist(), rate, drops.tolist(),
-                            self.duplicates.tolist(), self.checksum_flagged.tolist(), status.tolist(),
-                            self.restarts.tolist(), self.timeout_frames.tolist())))
-        frame = Frame(float(t_s), self.seq, euler, age_ms, state, drops, status,
-                      any(st != "ok" for st in state), sensors, self.seq if tick is None else tick)
+        frame = Frame(float(t_s), self.seq, euler, age_ms, state, counters[1], counters[4].astype(np.uint8), degraded,
+                      SensorSummaries(state, age_ms, counters, rate), self.seq if tick is None else tick)
         self.seq += 1
         return frame
 
-    def _rates(self, t_s: float) -> list[float]:
+    def _rates(self, t_s: float) -> np.ndarray:
         marks = self._rate_marks
         if not marks or t_s - marks[-1][0] >= _RATE_WINDOW_S:
             marks.append((t_s, self.samples.copy()))
             del marks[:-2]
         if len(marks) < 2 or t_s <= marks[0][0]:
-            return [math.nan] * len(self.samples)
+            return self._no_rate
         t0, n0 = marks[0]
         rate = (self.samples - n0) / (t_s - t0)
         rate[self.samples == 0] = np.nan  # never heard: no rate
-        return rate.tolist()
+        return rate
 
 
 def frames(source: Source, assembler: FrameAssembler) -> Iterator[Frame]:
