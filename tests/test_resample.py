@@ -209,6 +209,10 @@ def test_a_file_without_ages_cannot_be_interpolated(files, tmp_path):
     p = subprocess.run(CLI + ["calibrate", str(robot), "--input", str(plain), "--interpolate", "-o",
                               str(tmp_path / "c.toml")], capture_output=True, text=True)
     assert p.returncode == 2 and "needs the sample ages" in p.stderr and not (tmp_path / "c.toml").exists()
+    for command in (["shape", str(robot), str(plain), "-o", str(tmp_path / "s.csv")],
+                    ["calibrate", str(robot), "--input", str(plain), "-o", str(tmp_path / "c.toml")]):
+        p = subprocess.run(CLI + command + ["--latency-ms", "1.2"], capture_output=True, text=True)
+        assert p.returncode == 2 and "--latency-ms goes with --interpolate" in p.stderr
 
 
 def test_some_age_columns_missing_is_an_error_naming_one(files, tmp_path):

@@ -15,7 +15,8 @@ from ..calibration.motion import MAX_UNCERTAINTY_DEG
 from ..model import Robot
 from ..model.calibration import Calibration
 from ..sources import DEFAULT_MAX_AGE_MS
-from .common import CONVENTIONS, SOURCES_HELP, ProgressBar, add_timing_arguments, positive, stop_on_signals
+from .common import (CONVENTIONS, SOURCES_HELP, ProgressBar, add_timing_arguments, check_timing_arguments, positive,
+                     stop_on_signals)
 
 CALIBRATE_HELP = f"""\
 methods (--method):
@@ -54,6 +55,7 @@ def add_input_arguments(p: argparse.ArgumentParser) -> None:
 
 def read_input(args: argparse.Namespace, robot: Robot, quiet: bool) -> tuple[Recording, str]:
     """The recording of --input or --source (errors as ValueError: exit 2) and the input's name."""
+    check_timing_arguments(args)
     if (args.input is None) == (args.source is None):
         raise ValueError("give either --input FILE or --source SRC --seconds S")
     if args.source is not None and args.seconds is None:

@@ -117,6 +117,12 @@ def add_timing_arguments(p: argparse.ArgumentParser) -> None:
                         "every sensor (default 0; a WT901 on a CAN node: about 1.2, docs/timing.md)")
 
 
+def check_timing_arguments(args: argparse.Namespace) -> None:
+    """--latency-ms without --interpolate does nothing: say so (ValueError: exit 2)."""
+    if args.latency_ms and not args.interpolate:
+        raise ValueError("--latency-ms goes with --interpolate (docs/timing.md)")
+
+
 def _non_negative_float(text: str) -> float:
     try:
         v = float(text)

@@ -8,8 +8,8 @@ from typing import Any
 
 from ..estimators.files import run_shape
 from ..model import Robot
-from .common import (CONVENTIONS, ProgressBar, add_estimator_arguments, add_timing_arguments, estimator_options,
-                     non_negative_int)
+from .common import (CONVENTIONS, ProgressBar, add_estimator_arguments, add_timing_arguments, check_timing_arguments,
+                     estimator_options, non_negative_int)
 
 SHAPE_HELP = """\
 Reads ANGLES.csv (t_s and, per sensor i = 0..n, si_roll_deg, si_pitch_deg, si_yaw_deg,
@@ -44,6 +44,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_timing_arguments(args)
     robot = Robot.from_toml(args.robot)
     if args.calibration is not None:
         robot = robot.with_calibration(args.calibration)
