@@ -288,3 +288,46 @@ def test_parquet_rows_carry_the_ages_and_interpolate_like_the_csv(files, tmp_pat
         run_shape(r, src, tmp_path / f"{src.suffix[1:]}.csv", interpolate=True, latency_ms=1.2)
         out.append(np.loadtxt(tmp_path / f"{src.suffix[1:]}.csv", delimiter=",", skiprows=1))
     np.testing.assert_allclose(out[0], out[1], atol=2e-5, rtol=0)  # the CSV's angles have 6 decimals
+
+
+def test_validate_hil_interpolates_both_sides_when_asked(files, tmp_path):
+    """validate hil --interpolate: the report says so, and the estimate is nearer the truth (chain);
+    with --shape (computed elsewhere) it is refused."""
+    import json
+
+    d, robot = files
+    mae = {}
+    for name, extra in (("latest", []), ("interpolated", ["--interpolate", "--latency-ms", "1.2"])):
+        subprocess.run(CLI + ["validate", "hil", str(robot), "--input", str(d / "angles.csv"), "--truth",
+                              str(d / "truth.csv"), "--estimator", "chain", "--report", str(tmp_path / name),
+                              "--quiet"] + extra, check=True)
+        report = json.loads((tmp_path / name / "report.json").read_text())
+        g = next(b for b in report["accuracy"]["bodies"] if b["body"] == "g")
+        mae[name] = sum(g[f"{a}_mm"]["mae"] for a in "xyz")
+        assert report["inputs"]["interpolated"] == ({"latency_ms": 1.2} if extra else None)
+        assert ("--interpolate" in report["command"]) == bool(extra)
+    assert mae["interpolated"] < 0.6 * mae["latest"], mae
+    p = subprocess.run(CLI + ["validate", "hil", str(robot), "--input", str(d / "angles.csv"), "--shape",
+                              str(d / "truth.csv"), "--interpolate", "--report", str(tmp_path / "x")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "--interpolate changes the input of the shape computed here" in p.stderr
+
+
+def test_the_tracker_validations_g_comes_from_interpolated_orientations_when_asked(files):
+    from snakesense.validate.tracker import robot_g
+
+    d, robot = files
+    r = Robot.from_toml(robot)
+    truth = np.loadtxt(d / "truth.csv", delimiter=",", skiprows=1)
+    g_true = truth[:, [shape_col(d, name) for name in ("g_x_mm", "g_y_mm", "g_z_mm")]]
+    errors = {}
+    for interpolate in (False, True):
+        g, about = robot_g(r, input_path=str(d / "angles.csv"), estimator="chain", interpolate=interpolate,
+                           latency_ms=1.2)
+        assert (about["interpolated"] is not None) == interpolate
+        errors[interpolate] = np.abs(g.xyz_mm - g_true).mean()
+    assert errors[True] < 0.6 * errors[False], errors
+
+
+def shape_col(d, name):
+    return (d / "truth.csv").read_text().splitlines()[0].split(",").index(name)

@@ -24,7 +24,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..io.csv import read_angles
+from ..io.csv import no_ages_message, read_angles
 from ..model import Robot
 from ..model.resample import align, quaternions_of
 from ..model.rotations import euler_deg_from_matrix, matrix_from_euler_deg, matrix_from_quaternion, quaternion_from_matrix
@@ -120,9 +120,7 @@ def read_recording(path: str | Path, robot: Robot, *, rate_hz: float = 100.0, ma
         times, angles, ages = [], [], []
         with read_angles(path, robot) as reader:
             if interpolate and not reader.has_ages:
-                raise ValueError(f"{path}: interpolating to the frames' times needs the sample ages, the columns "
-                                 f"s0_age_ms .. s{robot.sensor_count - 1}_age_ms (written by simulate, convert "
-                                 f"and run --record: docs/timing.md); this file has none")
+                raise ValueError(no_ages_message(path, robot))
             report("rows", 0, reader.rows_total_estimate)
             for chunk in reader:
                 times.append(chunk.t_s)

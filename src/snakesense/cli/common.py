@@ -107,7 +107,8 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_timing_arguments(p: argparse.ArgumentParser) -> None:
-    """--interpolate and --latency-ms (docs/timing.md) of the commands that read recorded frames."""
+    """--interpolate and --latency-ms (docs/timing.md) of the commands that read recorded frames (shape,
+    calibrate, check, validate hil, validate tracker)."""
     p.add_argument("--interpolate", action="store_true",
                    help="each sensor's orientation interpolated to the row's time from its samples before and "
                         "after it (needs the si_age_ms columns of simulate, convert and run --record; "

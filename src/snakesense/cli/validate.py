@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from ..validate.hil import DEFAULT_TOLERANCE_DEG, DEFAULT_TOLERANCE_MM, TARGETS, summary_lines, validate_hil
-from .common import (ProgressBar, add_estimator_arguments, describe_error, estimator_options, non_negative,
-                     non_negative_int, positive)
+from .common import (ProgressBar, add_estimator_arguments, add_timing_arguments, check_timing_arguments,
+                     describe_error, estimator_options, non_negative, non_negative_int, positive)
 
 
 HIL_HELP = """\
@@ -52,6 +52,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    "sides: the sensors' measured mountings; one made for another robot is an error")
     h.add_argument("--report", required=True, metavar="DIR", help="report directory (created or replaced)")
     add_estimator_arguments(h)
+    add_timing_arguments(h)
     h.add_argument("--target", choices=TARGETS, default="host", help="where the algorithm runs: host (default: "
                    "this machine, double) or qemu (the HIL firmware on an emulated STM32F405, float; `make "
                    "embedded` builds it; the direct estimator on Euler angles)")
@@ -81,6 +82,8 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         words += ["--estimator", args.estimator]
     if args.heading is not None:
         words += ["--heading", args.heading]
+    if args.interpolate:
+        words += ["--interpolate"] + (["--latency-ms", f"{args.latency_ms:g}"] if args.latency_ms else [])
     if args.target != "host":
         words += ["--target", args.target]
     if args.image is not None:
@@ -95,13 +98,14 @@ def _command_line(args: argparse.Namespace) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Run ``snakesense validate hil``; 0 done, 1 --check failed, 2 bad input."""
     try:
+        check_timing_arguments(args)
         with ProgressBar(False if args.quiet else None, unit=" frames", units={"figures": " figures"}, describe=True,
                          delay=0.5) as bar:
             result = validate_hil(args.robot, args.input, args.report, truth_path=args.truth, shape_path=args.shape,
                                   threads=args.threads, tolerance_mm=args.tolerance_mm, tolerance_deg=args.tolerance_deg,
                                   progress=bar, command=_command_line(args), calibration_path=args.calibration,
                                   estimator=args.estimator, options=estimator_options(args), target=args.target,
-                                  image=args.image)
+                                  image=args.image, interpolate=args.interpolate, latency_ms=args.latency_ms)
     except (ValueError, OSError) as e:  # ValidationError, CsvError, RobotFileError
         print(f"snakesense: error: {describe_error(e)}", file=sys.stderr)
         return 2
@@ -162,6 +166,7 @@ def register_tracker(methods: Any) -> None:
     t.add_argument("--estimator", default="direct", metavar="NAME",
                    help=f"with --input: the shape estimator (default direct; available: {', '.join(sorted(ESTIMATORS))})")
     t.add_argument("--calibration", metavar="FILE", help="with --input: a calibration file (as in shape)")
+    add_timing_arguments(t)
     t.add_argument("--trim", type=non_negative, default=TRIM_S, metavar="S",
                    help=f"left out at each end of the overlap (default {TRIM_S:g} s)")
     t.add_argument("--report", required=True, metavar="DIR", help="report directory (created or replaced)")
@@ -189,6 +194,8 @@ def _tracker_command_line(args: argparse.Namespace) -> list[str]:
             words += [f"--{option.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
     if args.estimator != "direct":
         words += ["--estimator", args.estimator]
+    if args.interpolate:
+        words += ["--interpolate"] + (["--latency-ms", f"{args.latency_ms:g}"] if args.latency_ms else [])
     return words + ["--report", args.report]
 
 
@@ -201,13 +208,15 @@ def run_tracker(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     try:
+        check_timing_arguments(args)
         with ProgressBar(False if args.quiet else None, unit=" steps", units={"reading": " rows"}, describe=True,
                          delay=0.5) as bar:
             result = validate_tracker(args.robot, args.tracker, args.format, args.report, shape_path=args.shape,
                                       input_path=args.input, units=args.units, rate_hz=args.rate, probe=args.probe,
                                       time_offset_s=args.time_offset, registration_path=args.registration,
                                       estimator=args.estimator, calibration_path=args.calibration, trim_s=args.trim,
-                                      threads=args.threads, progress=bar, command=_tracker_command_line(args))
+                                      threads=args.threads, progress=bar, command=_tracker_command_line(args),
+                                      interpolate=args.interpolate, latency_ms=args.latency_ms)
     except (ValueError, OSError) as e:  # TrackerFileError, ValidationError, CsvError, RobotFileError, CalibrationError
         print(f"snakesense: error: {describe_error(e)}", file=sys.stderr)
         return 2

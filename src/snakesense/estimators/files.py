@@ -13,7 +13,7 @@ from typing import IO, Any, Callable
 import numpy as np
 
 from ..io.atomic import WriteBehind, atomic_output
-from ..io.csv import AnglesChunk, CsvError, ShapeWriter, read_angles
+from ..io.csv import AnglesChunk, CsvError, ShapeWriter, no_ages_message, read_angles
 from ..io.mcap import MCAP_SUFFIX
 from ..io.parquet import PARQUET_SUFFIX
 from ..model import Robot, Shape
@@ -188,9 +188,7 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     # (the C core and the formatter on `threads`), a thread writes the text before (write-behind).
     with open_angles(angles_path, robot, chunk_rows) as reader:
         if interpolate and not getattr(reader, "has_ages", False):
-            raise ValueError(f"{angles_path}: interpolating to the rows' times needs the sample ages, the columns "
-                             f"s0_age_ms .. s{robot.sensor_count - 1}_age_ms (written by simulate, convert and "
-                             f"run --record: docs/timing.md); this file has none")
+            raise ValueError(no_ages_message(angles_path, robot))
         source = aligned_chunks(reader, robot.sensor_count, reader.kind, latency_ms) if interpolate else reader
         return _run_shape(robot, reader, source, angles_path, output_path, est, stats, start, report, threads)
 

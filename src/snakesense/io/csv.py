@@ -57,6 +57,13 @@ def age_columns(robot: Robot) -> list[str]:
     return [f"s{i}_{AGE_SUFFIX}" for i in range(robot.sensor_count)]
 
 
+def no_ages_message(path: str | Path, robot: Robot) -> str:
+    """What to say of a file without the age columns that was to be interpolated (docs/timing.md)."""
+    return (f"{path}: interpolating to the rows' times needs the sample ages, the columns s0_age_ms .. "
+            f"s{robot.sensor_count - 1}_age_ms (written by simulate, convert and run --record: docs/timing.md); "
+            f"this file has none")
+
+
 def angles_header(robot: Robot, ages: bool = False) -> list[str]:
     """The ANGLES.csv header of a robot with Euler columns: t_s, s0_roll_deg, ..., sN_yaw_deg, then
     (``ages``) s0_age_ms .. sN_age_ms."""

@@ -40,9 +40,11 @@ import numpy as np
 
 from .._version import __version__
 from ..estimators import make_estimator
-from ..io.csv import ShapeWriter, read_angles, shape_columns
+from ..io.csv import ShapeWriter, no_ages_message, read_angles, shape_columns
 from ..model import Robot
-from ..model.rotations import matrix_from_euler_deg, rotation_angle_deg, wrap_deg
+from ..model.resample import align, quaternions_of
+from ..model.rotations import (euler_deg_from_matrix, matrix_from_euler_deg, matrix_from_quaternion,
+                               rotation_angle_deg, wrap_deg)
 from . import report, target_qemu
 
 SCHEMA = "snakesense-validate-hil/2"
@@ -85,20 +87,35 @@ class Series:
 
 # ---- reading ----
 
-def read_angles_all(path: str | Path, robot: Robot, steps: Steps | None = None) -> tuple[np.ndarray, np.ndarray, str]:
-    """All rows of an ANGLES.csv: t_s (T,), angles (T, n+1, 3|4), kind ("euler" | "quaternion")."""
-    times, blocks = [], []
+def read_angles_all(path: str | Path, robot: Robot, steps: Steps | None = None, *, interpolate: bool = False,
+                    latency_ms: float = 0.0) -> tuple[np.ndarray, np.ndarray, str]:
+    """All rows of an ANGLES.csv: t_s (T,), angles (T, n+1, 3|4), kind ("euler" | "quaternion").
+    ``interpolate``: every sensor's orientation at the rows' times from the si_age_ms columns
+    (model.resample, docs/timing.md), as Euler angles."""
+    times, blocks, ages = [], [], []
     steps = steps if steps is not None else Steps()
     with read_angles(path, robot) as reader:
+        if interpolate and not reader.has_ages:
+            raise ValidationError(no_ages_message(path, robot))
         steps.start("reading", reader.rows_total_estimate)
         for chunk in reader:
             times.append(chunk.t_s)
             blocks.append(chunk.angles)
+            ages.append(chunk.age_ms)
             steps.update(len(chunk))
         kind = reader.kind
     if not times:
         raise ValidationError(f"{path}: no data rows (only a header)")
-    return np.concatenate(times), np.concatenate(blocks), kind
+    t_s, angles = np.concatenate(times), np.concatenate(blocks)
+    if interpolate:
+        back = np.flatnonzero(np.diff(t_s) <= 0)
+        if back.size:
+            k = int(back[0]) + 1
+            raise ValidationError(f"{path}: t_s does not increase at data row {k + 1} ({t_s[k - 1]:g} then "
+                                  f"{t_s[k]:g}): interpolating needs rows in time order")
+        wxyz, _, _ = align(t_s, quaternions_of(angles, kind), np.concatenate(ages), latency_ms=latency_ms)
+        return t_s, euler_deg_from_matrix(matrix_from_quaternion(wxyz)), "euler"
+    return t_s, angles, kind
 
 
 def _first_bad_cell(path: str, header: list[str], rows: list[tuple[int, str]], usecols: list[int]) -> ValidationError:
@@ -447,8 +464,11 @@ def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: 
                  progress: Callable[[str, int, int | None], None] | None = None,
                  command: Sequence[str] | None = None, calibration_path: str | None = None,
                  estimator: str = "direct", options: dict[str, Any] | None = None, target: str = "host",
-                 image: str | None = None) -> dict:
+                 image: str | None = None, interpolate: bool = False, latency_ms: float = 0.0) -> dict:
     """Run the HIL validation and write the report into ``report_dir``; returns the report's dict.
+
+    interpolate, latency_ms: both sides read every sensor's orientation interpolated to the rows'
+    times (read_angles_all; not with ``shape_path``, computed elsewhere from the samples as they were).
 
     calibration_path: a calibration file whose mountings both sides use (robot.with_calibration).
     estimator, options: the algorithm's estimator and its keyword arguments (not with ``shape_path``).
@@ -471,6 +491,9 @@ def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: 
                               "it comes from the file")
     if image is not None and target == "host":
         raise ValidationError("--image is the firmware of --target qemu")
+    if interpolate and shape_path is not None:
+        raise ValidationError("--interpolate changes the input of the shape computed here; with --shape it was "
+                              "computed elsewhere: one or the other")
     if target == "qemu":
         if shape_path is not None:
             raise ValidationError("--target qemu computes the shape on the target; --shape gives one computed "
@@ -484,7 +507,8 @@ def validate_hil(robot_path: str, input_path: str, report_dir: str, truth_path: 
             raise ValidationError(f"--target qemu: {e}") from e
     make_estimator(estimator, robot, **(options or {}))  # a bad name or option before any work
     return _validate(robot, robot_path, input_path, report_path, truth_path, shape_path, threads, tolerance_mm,
-                     tolerance_deg, command, Steps(progress), estimator, options or {}, target, image)
+                     tolerance_deg, command, Steps(progress), estimator, options or {}, target, image, interpolate,
+                     latency_ms)
 
 
 class Steps:
@@ -512,8 +536,9 @@ class Steps:
 def _validate(robot: Robot, robot_path: str, input_path: str, report_path: Path, truth_path: str | None,
               shape_path: str | None, threads: int, tolerance_mm: float | None, tolerance_deg: float | None,
               command: Sequence[str] | None, steps: Steps, estimator: str = "direct",
-              options: dict[str, Any] | None = None, target: str = "host", image: str | None = None) -> dict:
-    t_in, angles, kind = read_angles_all(input_path, robot, steps)
+              options: dict[str, Any] | None = None, target: str = "host", image: str | None = None,
+              interpolate: bool = False, latency_ms: float = 0.0) -> dict:
+    t_in, angles, kind = read_angles_all(input_path, robot, steps, interpolate=interpolate, latency_ms=latency_ms)
     if target != "host" and kind != "euler":
         raise ValidationError(f"{input_path}: --target {target} takes the WT901's Euler angles (columns "
                               f"si_roll_deg, si_pitch_deg, si_yaw_deg), the firmware's input; this file has "
@@ -568,7 +593,8 @@ def _validate(robot: Robot, robot_path: str, input_path: str, report_path: Path,
         "robot": {"file": str(robot_path), "name": robot.name, "modules": robot.modules,
                   "d1_mm": list(robot.d1_mm), "d2_mm": list(robot.d2_mm), "joint_order": robot.joint_order,
                   "tool": {"xyz_mm": list(robot.tool.xyz_mm), "rpy_deg": list(robot.tool.rpy_deg)}},
-        "inputs": {"angles": str(input_path), "angles_kind": kind, "shape": shape_path, "truth": truth_path},
+        "inputs": {"angles": str(input_path), "angles_kind": kind, "shape": shape_path, "truth": truth_path,
+                   "interpolated": {"latency_ms": latency_ms} if interpolate else None},
         "frames": {"rows": counts, "t_first_s": float(t_s[0]), "t_last_s": float(t_s[-1])},
         "algorithm": algorithm,
         "virtual_model": virtual_about,

@@ -91,21 +91,24 @@ def _rotation():
 # ---- G from snakesense ----
 
 def robot_g(robot: Robot, shape_path: str | None = None, input_path: str | None = None, estimator: str = "direct",
-            threads: int = 0, steps: hil.Steps | None = None) -> tuple[PoseSeries, dict]:
-    """G's pose in P0 from a SHAPE.csv, or from ANGLES.csv through the estimator ``estimator``."""
+            threads: int = 0, steps: hil.Steps | None = None, interpolate: bool = False,
+            latency_ms: float = 0.0) -> tuple[PoseSeries, dict]:
+    """G's pose in P0 from a SHAPE.csv, or from ANGLES.csv through the estimator ``estimator``
+    (``interpolate``: the sensors' orientations at the rows' times, docs/timing.md)."""
     if (shape_path is None) == (input_path is None):
         raise TrackerValidationError("give either a SHAPE.csv (--shape) or an ANGLES.csv (--input)")
     if shape_path is not None:
         t_s, series = hil.read_shape_csv(shape_path, robot, "snakesense (SHAPE.csv)", "--shape")
         about = {"source": "shape_csv", "file": str(shape_path), "rows": int(len(t_s))}
     else:
-        t_s, angles, kind = hil.read_angles_all(input_path, robot, steps)
+        t_s, angles, kind = hil.read_angles_all(input_path, robot, steps, interpolate=interpolate,
+                                                latency_ms=latency_ms)
         if estimator == "direct":  # the direct estimator is the C core: all rows at once
             series = hil.run_algorithm(robot, angles, kind, threads)
         else:
             series = _estimate_rows(robot, t_s, angles, kind, estimator)
         about = {"source": "estimator", "estimator": estimator, "file": str(input_path), "angles_kind": kind,
-                 "rows": int(len(t_s))}
+                 "rows": int(len(t_s)), "interpolated": {"latency_ms": latency_ms} if interpolate else None}
     g = PoseSeries(np.asarray(t_s, dtype=float), series.xyz_mm[:, -1].copy(), series.p0_from_body[:, -1].copy())
     ok = np.isfinite(g.xyz_mm).all(axis=1) & np.isfinite(g.rot).all(axis=(1, 2))
     if ok.sum() < 2:
@@ -610,8 +613,9 @@ def validate_tracker(robot_path: str, tracker_path: str, tracker_format: str, re
                      registration_path: str | None = None, estimator: str = "direct",
                      calibration_path: str | None = None, trim_s: float = TRIM_S, threads: int = 0,
                      progress: Callable[[str, int, int | None], None] | None = None,
-                     command: Sequence[str] | None = None) -> dict:
+                     command: Sequence[str] | None = None, interpolate: bool = False, latency_ms: float = 0.0) -> dict:
     """Run the tracker validation and write the report into ``report_dir``; returns the report's dict.
+    interpolate, latency_ms: with ``input_path``, the sensors' orientations at the rows' times (docs/timing.md).
 
     progress(stage, done, total) follows "reading", "alignment", "registration" and "figures".
     """
@@ -621,6 +625,8 @@ def validate_tracker(robot_path: str, tracker_path: str, tracker_format: str, re
     hil._prepare_target(target, (robot_path, tracker_path, shape_path, input_path, registration_path,
                                  calibration_path), files=set(REPORT_FILES))
     robot = Robot.from_toml(robot_path)
+    if interpolate and shape_path is not None:
+        raise ValueError("--interpolate goes with --input (a SHAPE.csv is already computed)")
     if calibration_path is not None:
         if shape_path is not None:
             raise ValueError("--calibration goes with --input (a SHAPE.csv is already computed)")
@@ -632,7 +638,7 @@ def validate_tracker(robot_path: str, tracker_path: str, tracker_format: str, re
     fixed = read_registration(registration_path) if registration_path is not None else None
     steps = hil.Steps(progress)
     rec = read_tracker(tracker_path, tracker_format, units=units, rate_hz=rate_hz, probe=probe)
-    g, about = robot_g(robot, shape_path, input_path, estimator, threads, steps)
+    g, about = robot_g(robot, shape_path, input_path, estimator, threads, steps, interpolate, latency_ms)
     fit, alignment, comp = align_and_register(g, rec, time_offset_s, fixed, trim_s, steps)
     cond = conditioning(fit)
     extent = _motion_extent(comp)
