@@ -231,7 +231,7 @@ def test_rows_out_of_time_order_are_refused_with_their_line(files, tmp_path):
     swapped = tmp_path / "swapped.csv"
     swapped.write_text("\n".join(lines) + "\n")
     r = Robot.from_toml(robot)
-    with read_angles(swapped, r) as reader, pytest.raises(CsvError, match=r"swapped.csv:32: t_s .* does not come "
+    with read_angles(swapped, r, ages=True) as reader, pytest.raises(CsvError, match=r"swapped.csv:32: t_s .* does not come "
                                                                            r"after the row before"):
         list(aligned_chunks(reader, r.sensor_count, reader.kind))
 
@@ -331,3 +331,12 @@ def test_the_tracker_validations_g_comes_from_interpolated_orientations_when_ask
 
 def shape_col(d, name):
     return (d / "truth.csv").read_text().splitlines()[0].split(",").index(name)
+
+
+def test_the_ages_are_read_only_when_asked(files):
+    d, robot = files
+    r = Robot.from_toml(robot)
+    with read_angles(d / "angles.csv", r) as plain, read_angles(d / "angles.csv", r, ages=True) as timed:
+        a, b = next(iter(plain)), next(iter(timed))
+        assert plain.has_ages and timed.has_ages and a.age_ms is None and b.age_ms.shape == (len(b), r.sensor_count)
+        assert np.array_equal(a.angles, b.angles) and plain.columns == timed.columns[:-r.sensor_count]

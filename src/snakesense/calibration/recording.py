@@ -118,7 +118,7 @@ def read_recording(path: str | Path, robot: Robot, *, rate_hz: float = 100.0, ma
     report = progress if progress is not None else (lambda stage, done, total: None)
     if path.suffix.lower() == ".csv":
         times, angles, ages = [], [], []
-        with read_angles(path, robot) as reader:
+        with read_angles(path, robot, ages=interpolate) as reader:
             if interpolate and not reader.has_ages:
                 raise ValueError(no_ages_message(path, robot))
             report("rows", 0, reader.rows_total_estimate)

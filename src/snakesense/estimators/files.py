@@ -78,13 +78,14 @@ class ShapeStats:
 SHAPE_SUFFIXES = (".csv", PARQUET_SUFFIX, MCAP_SUFFIX)
 
 
-def open_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> Any:
-    """An angles file in chunks by its suffix: .parquet (io.parquet) or ANGLES.csv (io.csv)."""
+def open_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000, ages: bool = False) -> Any:
+    """An angles file in chunks by its suffix: .parquet (io.parquet) or ANGLES.csv (io.csv); ``ages``:
+    with the age columns, when the file has them."""
     if Path(path).suffix.lower() == PARQUET_SUFFIX:
         from ..io.parquet import read_angles_parquet
 
-        return read_angles_parquet(path, robot, chunk_rows)
-    return read_angles(path, robot, chunk_rows)
+        return read_angles_parquet(path, robot, chunk_rows, ages)
+    return read_angles(path, robot, chunk_rows, ages=ages)
 
 
 class _ShapeOutput:
@@ -186,7 +187,7 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     start = time.perf_counter()
     # Three things at once: a thread parses the next chunk (ahead), this one computes and formats
     # (the C core and the formatter on `threads`), a thread writes the text before (write-behind).
-    with open_angles(angles_path, robot, chunk_rows) as reader:
+    with open_angles(angles_path, robot, chunk_rows, ages=interpolate) as reader:
         if interpolate and not getattr(reader, "has_ages", False):
             raise ValueError(no_ages_message(angles_path, robot))
         source = aligned_chunks(reader, robot.sensor_count, reader.kind, latency_ms) if interpolate else reader

@@ -117,8 +117,8 @@ class AnglesReader:
     """An ANGLES.csv opened for reading in chunks of up to ``chunk_rows`` rows.
 
     The header is checked on construction. Attributes: ``kind`` ("euler" or "quaternion"),
-    ``columns`` (the columns used: t_s, the sensor columns in sensor order, then the age columns
-    when the file has them: ``has_ages``),
+    ``columns`` (the columns used: t_s, the sensor columns in sensor order, then with ``ages`` the
+    age columns when the file has them), ``has_ages`` (the file has the age columns),
     ``rows_total_estimate`` (from the file size; for progress bars). Iterating yields
     AnglesChunk objects; any bad cell raises CsvError. Use as a context manager or close().
     The file is read in blocks of 4 MB and parsed by the extension (snakesense/_csv.cpp,
@@ -127,13 +127,15 @@ class AnglesReader:
     short: a copy cut off, a recording still being written) is left out and ``truncated`` is 1.
     """
 
-    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000, *, allow_cut: bool = False):
+    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000, *, allow_cut: bool = False,
+                 ages: bool = False):
         if chunk_rows < 1:
             raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
         self.path = str(path)
         self.robot = robot
         self.chunk_rows = int(chunk_rows)
         self.allow_cut = allow_cut
+        self._want_ages = ages
         self.truncated = 0
         try:
             self._file: IO[bytes] = open(path, "rb")
@@ -210,7 +212,8 @@ class AnglesReader:
         if not self.has_ages and any(name in index for name in ages):
             missing = next(name for name in ages if name not in index)
             raise self._error(1, f"missing column '{missing}' (the age columns si_age_ms come for every sensor or none)")
-        self.columns = ["t_s"] + sensor_columns + (ages if self.has_ages else [])
+        self._ages = self.has_ages and self._want_ages  # read only when asked: shape without --interpolate skips them
+        self.columns = ["t_s"] + sensor_columns + (ages if self._ages else [])
         self._usecols = [index[name] for name in self.columns]
         self._width = width
         self._cells = len(names)
@@ -260,7 +263,7 @@ class AnglesReader:
                 angles = np.ascontiguousarray(table[:, 1:1 + b * width]).reshape(rows, b, width)
                 if self.kind == "quaternion":
                     self._check_norms(angles, lines[:rows])
-                age_ms = np.ascontiguousarray(table[:, 1 + b * width:]) if self.has_ages else None
+                age_ms = np.ascontiguousarray(table[:, 1 + b * width:]) if self._ages else None
                 yield AnglesChunk(t_s, angles, lines[:rows].copy(), age_ms)
             if final and start >= len(data):
                 return
@@ -301,9 +304,11 @@ class AnglesReader:
         self.close()
 
 
-def read_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000, *, allow_cut: bool = False) -> AnglesReader:
-    """Open an ANGLES.csv for ``robot``: an iterable of AnglesChunk (see AnglesReader)."""
-    return AnglesReader(path, robot, chunk_rows, allow_cut=allow_cut)
+def read_angles(path: str | Path, robot: Robot, chunk_rows: int = 20000, *, allow_cut: bool = False,
+                ages: bool = False) -> AnglesReader:
+    """Open an ANGLES.csv for ``robot``: an iterable of AnglesChunk (see AnglesReader); ``ages``: with
+    each chunk's age_ms when the file has the age columns."""
+    return AnglesReader(path, robot, chunk_rows, allow_cut=allow_cut, ages=ages)
 
 
 # ---- SHAPE.csv ----

@@ -122,7 +122,7 @@ class ParquetAnglesReader:
     """An angles Parquet file read in chunks: ``kind``, ``columns``, ``rows_total_estimate`` and AnglesChunk
     items like snakesense.io.csv.AnglesReader; a chunk's ``line`` is the row number (from 1)."""
 
-    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000):
+    def __init__(self, path: str | Path, robot: Robot, chunk_rows: int = 20000, ages: bool = False):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
@@ -143,7 +143,8 @@ class ParquetAnglesReader:
             missing = next(name for name in ages if name not in names)
             raise CsvError(f"{self.path}: missing column '{missing}' (the age columns si_age_ms come for every "
                            f"sensor or none)")
-        self.columns = ["t_s"] + sensor_columns + (ages if self.has_ages else [])
+        self._ages = self.has_ages and ages  # read only when asked (io.csv.AnglesReader)
+        self.columns = ["t_s"] + sensor_columns + (ages if self._ages else [])
         self.rows_total_estimate = self._file.metadata.num_rows
 
     def __iter__(self) -> Iterator[AnglesChunk]:
@@ -154,7 +155,7 @@ class ParquetAnglesReader:
             angles = np.ascontiguousarray(values[:, 1:1 + b * self._width]).reshape(len(values), b, self._width)
             if self.kind == "quaternion":
                 angles /= np.linalg.norm(angles, axis=-1, keepdims=True)
-            age_ms = np.ascontiguousarray(values[:, 1 + b * self._width:]) if self.has_ages else None
+            age_ms = np.ascontiguousarray(values[:, 1 + b * self._width:]) if self._ages else None
             yield AnglesChunk(np.ascontiguousarray(values[:, 0]), angles, np.arange(row, row + len(values)), age_ms)
             row += len(values)
 
@@ -168,8 +169,9 @@ class ParquetAnglesReader:
         self.close()
 
 
-def read_angles_parquet(path: str | Path, robot: Robot, chunk_rows: int = 20000) -> ParquetAnglesReader:
-    return ParquetAnglesReader(path, robot, chunk_rows)
+def read_angles_parquet(path: str | Path, robot: Robot, chunk_rows: int = 20000,
+                        ages: bool = False) -> ParquetAnglesReader:
+    return ParquetAnglesReader(path, robot, chunk_rows, ages)
 
 
 def chain_arrays(health: Any) -> list[Any]:

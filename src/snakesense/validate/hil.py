@@ -94,7 +94,7 @@ def read_angles_all(path: str | Path, robot: Robot, steps: Steps | None = None, 
     (model.resample, docs/timing.md), as Euler angles."""
     times, blocks, ages = [], [], []
     steps = steps if steps is not None else Steps()
-    with read_angles(path, robot) as reader:
+    with read_angles(path, robot, ages=interpolate) as reader:
         if interpolate and not reader.has_ages:
             raise ValidationError(no_ages_message(path, robot))
         steps.start("reading", reader.rows_total_estimate)
