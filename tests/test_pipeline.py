@@ -573,3 +573,33 @@ def test_status_line_shows_rate_latency_sensors_and_g(tmp_path, robot3):
         frames.add(Sample(0.2, p, "euler", (1.0, 2.0, 3.0), None, 0))
     result.frame = frames.frame(0.21)
     assert "sensors 3/4 ok (stale: P2)" in StatusLine(pipeline, io.StringIO(), tty=False).line(result)
+
+
+def test_the_recorders_writer_thread_writes_every_row_in_order_and_its_errors_reach_the_caller(tmp_path, monkeypatch):
+    """Rows handed over every few frames (flush_s 0) are all in the files, in order, after flush(); a write
+    that fails in the recorder's thread is raised by the next call in the caller's."""
+    from snakesense.live import recorder as recorder_module
+    from snakesense.live.pipeline import Result
+
+    robot = Robot(modules=2)
+    a = FrameAssembler(robot)
+    shape = robot.empty_shape()
+    rec = Recorder(robot, tmp_path / "r", flush_s=0.0, rows=4)
+    for k in range(37):
+        for p in range(3):
+            a.add(Sample(k * 0.01, p, "euler", (float(k), 0.0, 0.0), k & 0xFF, 0))
+        rec.on_result(Result(a.frame(k * 0.01 + 0.005), shape, 0.0, 0.0))
+    rec.flush()
+    table = np.loadtxt(tmp_path / "r" / "angles.csv", delimiter=",", skiprows=1, usecols=range(13))
+    assert len(table) == 37 and np.array_equal(table[:, 1], np.arange(37.0))
+    assert len((tmp_path / "r" / "shape.csv").read_text().splitlines()) == 38
+
+    def fail(f, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(recorder_module, "_write_all", fail)
+    rec.on_result(Result(a.frame(0.5), shape, 0.0, 0.0))
+    with pytest.raises(OSError, match="No space left"):
+        rec.flush()
+    monkeypatch.undo()
+    rec.close()
