@@ -233,7 +233,7 @@ def test_rows_out_of_time_order_are_refused_with_their_line(files, tmp_path):
     r = Robot.from_toml(robot)
     with read_angles(swapped, r, ages=True) as reader, pytest.raises(CsvError, match=r"swapped.csv:32: t_s .* does not come "
                                                                            r"after the row before"):
-        list(aligned_chunks(reader, r.sensor_count, reader.kind))
+        list(aligned_chunks(reader, r))
 
 
 def test_calibrate_and_read_recording_interpolate_csv_and_can_logs_alike(files, tmp_path):

@@ -100,8 +100,8 @@ def _from_euler(t_s: np.ndarray, euler: np.ndarray, stale: np.ndarray, source: s
 
 def _interpolated(rec: Recording, age_ms: np.ndarray, latency_ms: float) -> Recording:
     """``rec`` with every sensor's orientation at the frames' times (model.resample.align)."""
-    kind, angles = ("euler", rec.euler_deg) if rec.euler_deg is not None else ("quaternion", None)
-    wxyz = quaternions_of(angles, kind) if angles is not None else quaternion_from_matrix(rec.world_from_sensor)
+    wxyz = quaternions_of(rec.euler_deg, "euler") if rec.euler_deg is not None else \
+        quaternion_from_matrix(rec.world_from_sensor)
     aligned, _, _ = align(rec.t_s, wxyz, age_ms, latency_ms=latency_ms)
     m = matrix_from_quaternion(aligned)
     return Recording(rec.t_s, m, euler_deg_from_matrix(m), rec.stale, rec.source, rec.offset_s)

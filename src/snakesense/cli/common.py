@@ -113,7 +113,7 @@ def add_timing_arguments(p: argparse.ArgumentParser) -> None:
                    help="each sensor's orientation interpolated to the row's time from its samples before and "
                         "after it (needs the si_age_ms columns of simulate, convert and run --record; "
                         "docs/timing.md): free-running sensors' samples of different instants no longer mix")
-    p.add_argument("--latency-ms", type=_non_negative_float, default=0.0, metavar="MS",
+    p.add_argument("--latency-ms", type=non_negative, default=0.0, metavar="MS",
                    help="with --interpolate: the time from a sensor's measurement to its arrival, the same for "
                         "every sensor (default 0; a WT901 on a CAN node: about 1.2, docs/timing.md)")
 
@@ -124,14 +124,11 @@ def check_timing_arguments(args: argparse.Namespace) -> None:
         raise ValueError("--latency-ms goes with --interpolate (docs/timing.md)")
 
 
-def _non_negative_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
+def timing_words(args: argparse.Namespace) -> list[str]:
+    """The timing options as given, for a report's command line."""
+    if not args.interpolate:
+        return []
+    return ["--interpolate"] + (["--latency-ms", f"{args.latency_ms:g}"] if args.latency_ms else [])
 
 
 def estimator_options(args: argparse.Namespace) -> dict[str, Any]:

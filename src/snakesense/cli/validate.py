@@ -11,7 +11,7 @@ from typing import Any
 
 from ..validate.hil import DEFAULT_TOLERANCE_DEG, DEFAULT_TOLERANCE_MM, TARGETS, summary_lines, validate_hil
 from .common import (ProgressBar, add_estimator_arguments, add_timing_arguments, check_timing_arguments,
-                     describe_error, estimator_options, non_negative, non_negative_int, positive)
+                     describe_error, estimator_options, non_negative, non_negative_int, positive, timing_words)
 
 
 HIL_HELP = """\
@@ -82,8 +82,7 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         words += ["--estimator", args.estimator]
     if args.heading is not None:
         words += ["--heading", args.heading]
-    if args.interpolate:
-        words += ["--interpolate"] + (["--latency-ms", f"{args.latency_ms:g}"] if args.latency_ms else [])
+    words += timing_words(args)
     if args.target != "host":
         words += ["--target", args.target]
     if args.image is not None:
@@ -194,8 +193,7 @@ def _tracker_command_line(args: argparse.Namespace) -> list[str]:
             words += [f"--{option.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
     if args.estimator != "direct":
         words += ["--estimator", args.estimator]
-    if args.interpolate:
-        words += ["--interpolate"] + (["--latency-ms", f"{args.latency_ms:g}"] if args.latency_ms else [])
+    words += timing_words(args)
     return words + ["--report", args.report]
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import IO, Any, Callable, Iterator
 
 import numpy as np
 
@@ -132,9 +132,17 @@ class _AlignedChunk(AnglesChunk):
     wxyz: np.ndarray | None = None
 
 
-def aligned_chunks(chunks: Any, sensor_count: int, kind: str, latency_ms: float = 0.0) -> Any:
-    """AnglesChunks with ages -> _AlignedChunks: the same rows, in order, each sensor's orientation
-    interpolated to the row's time (model.resample; a row is given once the samples after it are read)."""
+def aligned_chunks(reader: Any, robot: Robot, latency_ms: float = 0.0) -> Iterator[_AlignedChunk]:
+    """The chunks of an angles reader opened with ``ages=True`` -> _AlignedChunks: the same rows, in
+    order, each sensor's orientation interpolated to the row's time (model.resample; a row is given
+    once the samples after it are read). A file without the age columns is refused here, at once;
+    rows out of time order when they are read (CsvError naming the line)."""
+    if not getattr(reader, "has_ages", False):
+        raise CsvError(no_ages_message(reader.path, robot))
+    return _aligned(reader, robot.sensor_count, latency_ms)
+
+
+def _aligned(reader: Any, sensor_count: int, latency_ms: float) -> Iterator[_AlignedChunk]:
     aligner = SampleAligner(sensor_count, latency_ms=latency_ms)
     held: list[AnglesChunk] = []  # rows read, not given yet, in order
 
@@ -147,17 +155,17 @@ def aligned_chunks(chunks: Any, sensor_count: int, kind: str, latency_ms: float 
             yield _AlignedChunk(t_s, rows.angles[:m], rows.line[:m], rows.age_ms[:m], np.ascontiguousarray(wxyz))
 
     last_t = -np.inf
-    for chunk in chunks:
+    for chunk in reader:
         t = np.concatenate([[last_t], chunk.t_s])
         back = np.flatnonzero(np.diff(t) <= 0)
         if back.size:
             k = int(back[0])
-            raise CsvError(f"{getattr(chunks, 'path', 'ANGLES.csv')}:{chunk.line[k]}: t_s {t[k + 1]:g} does not come "
-                           f"after the row before ({t[k]:g}): interpolating needs rows in time order")
+            raise CsvError(f"{reader.path}:{chunk.line[k]}: t_s {t[k + 1]:g} does not come after the row before "
+                           f"({t[k]:g}): interpolating needs rows in time order")
         if len(chunk):
             last_t = float(chunk.t_s[-1])
         held.append(chunk)
-        yield from give(aligner.push(chunk.t_s, chunk.angles, kind, chunk.age_ms))
+        yield from give(aligner.push(chunk.t_s, chunk.angles, reader.kind, chunk.age_ms))
     yield from give(aligner.flush())
 
 
@@ -188,9 +196,7 @@ def run_shape(robot: Robot, angles_path: str | Path, output_path: str | Path, th
     # Three things at once: a thread parses the next chunk (ahead), this one computes and formats
     # (the C core and the formatter on `threads`), a thread writes the text before (write-behind).
     with open_angles(angles_path, robot, chunk_rows, ages=interpolate) as reader:
-        if interpolate and not getattr(reader, "has_ages", False):
-            raise ValueError(no_ages_message(angles_path, robot))
-        source = aligned_chunks(reader, robot.sensor_count, reader.kind, latency_ms) if interpolate else reader
+        source = aligned_chunks(reader, robot, latency_ms) if interpolate else reader
         return _run_shape(robot, reader, source, angles_path, output_path, est, stats, start, report, threads)
 
 

@@ -94,8 +94,7 @@ def align(t_s: np.ndarray, wxyz: np.ndarray, age_ms: np.ndarray, *, latency_ms: 
 
 class SampleAligner:
     """``align`` over consecutive chunks of rows: ``push`` gives the rows whose next samples are
-    known, ``flush`` the rest; rows come out in order, each once. ``interpolated`` counts the
-    (row, sensor) values interpolated so far, ``rows`` the rows given."""
+    known, ``flush`` the rest; rows come out in order, each once. ``rows``: the rows given so far."""
 
     def __init__(self, sensor_count: int, *, latency_ms: float = 0.0, max_gap_ms: float = DEFAULT_MAX_GAP_MS):
         if not (np.isfinite(latency_ms) and latency_ms >= 0):
@@ -109,7 +108,6 @@ class SampleAligner:
         self._age = np.empty((0, self.sensor_count))
         self._index = np.empty(0, dtype=np.int64)  # each waiting row's number among all rows pushed
         self._pushed = 0
-        self.interpolated = 0
         self.rows = 0
 
     def push(self, t_s: np.ndarray, angles: np.ndarray, kind: str, age_ms: np.ndarray) -> Iterator[
@@ -133,12 +131,11 @@ class SampleAligner:
     def _give(self, final: bool) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         if not len(self._t):
             return iter(())
-        out, ready, interpolated = align(self._t, self._q, self._age, latency_ms=self.latency_ms,
-                                         max_gap_ms=self.max_gap_ms, final=final)
+        out, ready, _ = align(self._t, self._q, self._age, latency_ms=self.latency_ms,
+                              max_gap_ms=self.max_gap_ms, final=final)
         if ready == 0:
             return iter(())
         given = (self._t[:ready], out[:ready], self._index[:ready])
-        self.interpolated += int(np.count_nonzero(interpolated[:ready]))  # a waiting row is counted when given
         self.rows += ready
         # the rows kept hold every sample they need: a row's sample at or before its time is its own
         # latest or arrives later (module docstring)

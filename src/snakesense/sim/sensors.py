@@ -27,7 +27,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -240,16 +240,21 @@ def read_profile_toml(path: str | Path, source: str, kind: str, error: type[Valu
         raise error(f"{source}: not valid TOML: {e}") from None
 
 
+def read_layered_profile(path: str | Path | None, default_path: Any, default_source: str, kind: str,
+                         error: type[ValueError], from_dict: Callable[[dict, str, Any], Any], empty: Any) -> Any:
+    """A simulator profile (sensor or tracker): the shipped file's values over ``empty``'s, then, when
+    ``path`` is given, that file's over them (``from_dict(data, source, base)``; read_profile_toml)."""
+    base = from_dict(read_profile_toml(default_path, default_source, kind, error), default_source, empty)
+    if path is None:
+        return base
+    return from_dict(read_profile_toml(path, str(path), kind, error), str(path), base)
+
+
 def load_profile(path: str | Path | None = None) -> SensorProfile:
     """Read a TOML sensor profile; None: the shipped WT901 defaults. Keys a file leaves out keep
     the defaults. Errors (ProfileError) name the file and the key."""
-    if path is None:
-        source = "wt901_profile.toml (default)"
-        data = read_profile_toml(default_profile_path(), source, "sensor profile", ProfileError)
-        return profile_from_dict(data, source, SensorProfile())
-    source = str(path)
-    data = read_profile_toml(path, source, "sensor profile", ProfileError)
-    return profile_from_dict(data, source, load_profile(None))
+    return read_layered_profile(path, default_profile_path(), "wt901_profile.toml (default)", "sensor profile",
+                                ProfileError, profile_from_dict, SensorProfile())
 
 
 def _as_profile(profile: SensorProfile | str | Path | None) -> SensorProfile:

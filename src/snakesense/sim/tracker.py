@@ -24,7 +24,7 @@ import numpy as np
 from ..io.atomic import atomic_output
 from ..io.tracker import MM_PER_UNIT, PATRIOT_UNITS, TrackerFileError, read_registration, write_patriot
 from ..model.rotations import euler_deg_from_matrix, matrix_from_euler_deg
-from .sensors import read_profile_toml
+from .sensors import read_layered_profile
 
 _NUMBERS = {"rate_hz": "positive", "position_noise_mm": "nonneg", "angle_noise_deg": "nonneg", "latency_ms": "any",
             "clock_offset_s": "any", "clock_drift_ppm": "any"}
@@ -65,13 +65,8 @@ def default_tracker_profile_path() -> Any:
 def load_tracker_profile(path: str | Path | None = None) -> TrackerModel:
     """A TrackerModel from a TOML profile; None: the shipped Patriot defaults. Keys a file leaves
     out keep the defaults; errors (TrackerProfileError) name the file and key."""
-    if path is None:
-        source = "patriot_profile.toml"
-        data = read_profile_toml(default_tracker_profile_path(), source, "tracker profile", TrackerProfileError)
-        return _model_from_dict(data, source, TrackerModel())
-    source = str(path)
-    data = read_profile_toml(path, source, "tracker profile", TrackerProfileError)
-    return _model_from_dict(data, source, load_tracker_profile(None))
+    return read_layered_profile(path, default_tracker_profile_path(), "patriot_profile.toml", "tracker profile",
+                                TrackerProfileError, _model_from_dict, TrackerModel())
 
 
 def _model_from_dict(data: dict, source: str, base: TrackerModel) -> TrackerModel:

@@ -161,9 +161,8 @@ class FrameAssembler:
         self._interval_s = [math.nan] * b  # mean time between consecutive counters
         # every per-sensor counter is a row of one array, so that a frame's snapshot is one copy
         self._counters = np.zeros((len(_COUNTERS), b), dtype=np.int64)
-        (self.samples, self.drops, self.duplicates, self.checksum_flagged, self._status_row, self.restarts,
+        (self.samples, self.drops, self.duplicates, self.checksum_flagged, self.status, self.restarts,
          self.timeout_frames) = self._counters
-        self.status = np.zeros(b, dtype=np.uint8)
         self.gyro_dps = np.full((b, 3), np.nan)
         self.accel_g = np.full((b, 3), np.nan)
         self.samples_ignored = 0  # samples for a platform the robot does not have
@@ -259,7 +258,6 @@ class FrameAssembler:
         if state is None:
             state = self._states[key] = tuple(_STATE_CODES[codes].tolist())
         degraded = bool(codes.any())
-        self._status_row[:] = self.status
         counters = self._counters.copy()
         rate = self._rates(t_s)
         frame = Frame(float(t_s), self.seq, euler, age_ms, state, counters[1], counters[4].astype(np.uint8), degraded,

@@ -40,9 +40,8 @@ import numpy as np
 
 from .._version import __version__
 from ..estimators import make_estimator
-from ..io.csv import ShapeWriter, no_ages_message, read_angles, shape_columns
+from ..io.csv import ShapeWriter, read_angles, shape_columns
 from ..model import Robot
-from ..model.resample import align, quaternions_of
 from ..model.rotations import (euler_deg_from_matrix, matrix_from_euler_deg, matrix_from_quaternion,
                                rotation_angle_deg, wrap_deg)
 from . import report, target_qemu
@@ -91,31 +90,22 @@ def read_angles_all(path: str | Path, robot: Robot, steps: Steps | None = None, 
                     latency_ms: float = 0.0) -> tuple[np.ndarray, np.ndarray, str]:
     """All rows of an ANGLES.csv: t_s (T,), angles (T, n+1, 3|4), kind ("euler" | "quaternion").
     ``interpolate``: every sensor's orientation at the rows' times from the si_age_ms columns
-    (model.resample, docs/timing.md), as Euler angles."""
-    times, blocks, ages = [], [], []
+    (estimators.files.aligned_chunks, docs/timing.md), as Euler angles."""
+    from ..estimators.files import aligned_chunks  # here: its writers' modules are not needed otherwise
+
+    times, blocks = [], []
     steps = steps if steps is not None else Steps()
     with read_angles(path, robot, ages=interpolate) as reader:
-        if interpolate and not reader.has_ages:
-            raise ValidationError(no_ages_message(path, robot))
+        chunks = aligned_chunks(reader, robot, latency_ms) if interpolate else reader
         steps.start("reading", reader.rows_total_estimate)
-        for chunk in reader:
+        for chunk in chunks:
             times.append(chunk.t_s)
-            blocks.append(chunk.angles)
-            ages.append(chunk.age_ms)
+            blocks.append(euler_deg_from_matrix(matrix_from_quaternion(chunk.wxyz)) if interpolate else chunk.angles)
             steps.update(len(chunk))
-        kind = reader.kind
+        kind = "euler" if interpolate else reader.kind
     if not times:
         raise ValidationError(f"{path}: no data rows (only a header)")
-    t_s, angles = np.concatenate(times), np.concatenate(blocks)
-    if interpolate:
-        back = np.flatnonzero(np.diff(t_s) <= 0)
-        if back.size:
-            k = int(back[0]) + 1
-            raise ValidationError(f"{path}: t_s does not increase at data row {k + 1} ({t_s[k - 1]:g} then "
-                                  f"{t_s[k]:g}): interpolating needs rows in time order")
-        wxyz, _, _ = align(t_s, quaternions_of(angles, kind), np.concatenate(ages), latency_ms=latency_ms)
-        return t_s, euler_deg_from_matrix(matrix_from_quaternion(wxyz)), "euler"
-    return t_s, angles, kind
+    return np.concatenate(times), np.concatenate(blocks), kind
 
 
 def _first_bad_cell(path: str, header: list[str], rows: list[tuple[int, str]], usecols: list[int]) -> ValidationError:
